@@ -1,0 +1,30 @@
+// ---------------------------------------------------------------------------------------
+// Light pre-pass G-buffer (Engel 2008): normal + specular power, linear depth, and the
+// material colours the resolve pass needs (albedo for ambient + diffuse, specular colour).
+// ---------------------------------------------------------------------------------------
+uniform vec3 u_albedo;
+uniform vec3 u_specular;
+uniform float u_power;
+uniform sampler2D s_albedo;   // sRGB8_ALPHA8: the hardware decodes to linear
+
+in vec3 v_position;
+in vec3 v_normal;
+in vec2 v_uv;
+in vec3 v_color;
+
+layout(location = 0) out vec4 o_normal;    // xyz view-space normal, w specular power
+layout(location = 1) out vec4 o_albedo;    // rgb linear albedo
+layout(location = 2) out vec4 o_specular;  // rgb specular colour
+layout(location = 3) out float o_depth;    // linear view depth (> 0; 0 = nothing hit)
+
+void main() {
+    vec3 n = v_normal;
+    float len = length(n);
+    // Opposite vertex normals can interpolate to zero: fall back to the face normal.
+    n = len > 1e-12 ? n / len : normalize(cross(dFdx(v_position), dFdy(v_position)));
+    if (!gl_FrontFacing) n = -n;   // two-sided: imported models are not reliably closed
+    o_normal = vec4(n, u_power);
+    o_albedo = vec4(u_albedo * v_color * texture(s_albedo, v_uv).rgb, 1.0);
+    o_specular = vec4(u_specular, 1.0);
+    o_depth = -v_position.z;
+}

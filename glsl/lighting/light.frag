@@ -1,0 +1,38 @@
+// ---------------------------------------------------------------------------------------
+// Light-buffer accumulation (Engel 2008/2009), additive over all lights:
+//   RGB = sum Att N.L C,  A = sum lum(Att N.L (N.H)^n C)                  (o_light)
+//   with SPECULAR_RGB also RGB = sum Att N.L (N.H)^n C                     (o_specular)
+// ---------------------------------------------------------------------------------------
+#include "lighting.glsl"
+
+uniform sampler2D s_normal;   // xyz normal, w specular power
+uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
+uniform vec2 u_viewport;      // pixels
+uniform vec2 u_ray;           // (1/P[0][0], 1/P[1][1]): NDC -> view-space slope
+
+flat in vec3 g_center;
+flat in mat3 g_to_unit;
+flat in vec3 g_color;
+
+layout(location = 0) out vec4 o_light;
+#if SPECULAR_RGB
+layout(location = 1) out vec4 o_specular;
+#endif
+
+void main() {
+    ivec2 texel = ivec2(gl_FragCoord.xy);
+    float depth = texelFetch(s_depth, texel, 0).r;
+    if (!(depth > 0.0)) discard;
+    vec4 np = texelFetch(s_normal, texel, 0);
+    vec2 ndc = gl_FragCoord.xy / u_viewport * 2.0 - 1.0;
+    vec3 p = vec3(ndc * u_ray * depth, -depth);
+    LightTerms t;
+    // fp16 storage leaves |n| off by up to ~3e-4, which (N.H)^n multiplies by n: renormalise.
+    vec3 n = normalize(np.xyz);
+    if (!light_terms(p, n, np.w, g_center, g_to_unit, t)) discard;
+    vec3 diffuse = t.diffuse * g_color;
+    o_light = vec4(diffuse, lum(diffuse * t.specular));
+#if SPECULAR_RGB
+    o_specular = vec4(diffuse * t.specular, 0.0);
+#endif
+}

@@ -1,0 +1,69 @@
+// ---------------------------------------------------------------------------------------
+// Light bounds in a geometry shader (RawK, Engel FMX 2011): each light point becomes the
+// screen-space bounding box of its ellipsoid. The box is exact: an ellipsoid is the image
+// of the unit sphere under H = [A c; 0 1], so its dual quadric is H diag(1,1,1,-1) H^T and
+// the clip-space planes x = s*w tangent to it solve D33 s^2 - 2 D03 s + D00 = 0 with
+// D = P H diag(1,1,1,-1) H^T P^T (the same for y). When the eye is inside the ellipsoid or
+// it crosses the near plane the box is the whole viewport (BOUNDS_FULLSCREEN: always).
+// ---------------------------------------------------------------------------------------
+layout(points) in;
+layout(triangle_strip, max_vertices = 4) out;
+
+uniform mat4 u_proj;
+uniform float u_near;
+uniform vec2 u_pixel;   // size of one pixel in NDC: the box grows by it against rounding
+
+in vec3 v_center[];
+in mat3 v_axes[];
+in mat3 v_to_unit[];
+in vec3 v_color[];
+
+flat out vec3 g_center;
+flat out mat3 g_to_unit;
+flat out vec3 g_color;
+
+void emit_box(vec2 lo, vec2 hi) {
+    vec2 corners[4] = vec2[](lo, vec2(hi.x, lo.y), vec2(lo.x, hi.y), hi);
+    for (int i = 0; i < 4; ++i) {
+        g_center = v_center[0];
+        g_to_unit = v_to_unit[0];
+        g_color = v_color[0];
+        gl_Position = vec4(corners[i], 0.0, 1.0);
+        EmitVertex();
+    }
+    EndPrimitive();
+}
+
+void main() {
+    vec3 c = v_center[0];
+    mat3 a = v_axes[0];
+#if BOUNDS_FULLSCREEN
+    emit_box(vec2(-1.0), vec2(1.0));
+#else
+    // Half extent of the ellipsoid along view z: |row z of A|.
+    float rz = length(vec3(a[0].z, a[1].z, a[2].z));
+    if (c.z - rz > -u_near) return;                       // wholly behind the near plane
+    vec3 eye = v_to_unit[0] * (-c);
+    if (dot(eye, eye) <= 1.0 || c.z + rz > -u_near) {     // eye inside, or crossing near
+        emit_box(vec2(-1.0), vec2(1.0));
+        return;
+    }
+    mat4 h = mat4(vec4(a[0], 0.0), vec4(a[1], 0.0), vec4(a[2], 0.0), vec4(c, 1.0));
+    mat4 dual = h * mat4(1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, -1) * transpose(h);
+    mat4 d = u_proj * dual * transpose(u_proj);
+    // d is symmetric, so d[i][j] reads the same in GLSL's column-major order.
+    float d33 = d[3][3];
+    vec2 d03 = vec2(d[0][3], d[1][3]);
+    vec2 disc = d03 * d03 - vec2(d[0][0], d[1][1]) * d33;
+    if (any(lessThan(disc, vec2(0.0)))) {                 // only by rounding: be safe
+        emit_box(vec2(-1.0), vec2(1.0));
+        return;
+    }
+    vec2 r0 = (d03 - sqrt(disc)) / d33;
+    vec2 r1 = (d03 + sqrt(disc)) / d33;
+    vec2 lo = max(min(r0, r1) - u_pixel, vec2(-1.0));
+    vec2 hi = min(max(r0, r1) + u_pixel, vec2(1.0));
+    if (any(greaterThanEqual(lo, hi))) return;            // off screen
+    emit_box(lo, hi);
+#endif
+}

@@ -1,0 +1,20 @@
+// Light pass, per light: world-space ellipsoid to view space. One vertex per light.
+uniform mat4 u_view;
+
+in vec3 in_center;
+in vec3 in_axis_x;   // columns of R * diag(r): the ellipsoid's semi-axes in world space
+in vec3 in_axis_y;
+in vec3 in_axis_z;
+in vec3 in_color;    // colour * intensity
+
+out vec3 v_center;
+out mat3 v_axes;     // semi-axes in view space (unit sphere -> view)
+out mat3 v_to_unit;  // its inverse (view offset -> unit sphere)
+out vec3 v_color;
+
+void main() {
+    v_center = (u_view * vec4(in_center, 1.0)).xyz;
+    v_axes = mat3(u_view) * mat3(in_axis_x, in_axis_y, in_axis_z);
+    v_to_unit = inverse(v_axes);
+    v_color = in_color;
+}

@@ -1,0 +1,103 @@
+"""OpenGL contexts (headless EGL, or a GLFW window's) and the raw-GL gaps of moderngl.
+
+moderngl wraps almost all of GL 3.3 but not layered attachments (``glFramebufferTexture``,
+needed to render all six cube faces in one pass) nor the stencil state. Those few entry
+points are fetched here through the platform's ``GetProcAddress`` and called by ctypes;
+nothing else in rawk touches ctypes.
+"""
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+from typing import Callable
+
+import moderngl
+
+from .errors import ContextError
+
+GL_REQUIRED = 330
+_DEBIAN_HINT = "install the Debian packages libegl1 and libgl1-mesa-dri (or your GPU vendor's EGL driver)"
+
+
+def create_headless(gpu: int | None = None) -> moderngl.Context:
+    """A standalone OpenGL >= 3.3 core context on EGL device ``gpu`` (default: the first)."""
+    kwargs = {"backend": "egl", "require": GL_REQUIRED}
+    if gpu is not None:
+        if not isinstance(gpu, int) or isinstance(gpu, bool) or gpu < 0:
+            raise ContextError(f"gpu: expected a device index >= 0, got {gpu!r}")
+        kwargs["device_index"] = gpu
+    try:
+        ctx = moderngl.create_standalone_context(**kwargs)
+    except Exception as e:  # glcontext raises bare Exception with the driver's words
+        msg = str(e)
+        if "not loaded" in msg or "libEGL" in msg:
+            raise ContextError(f"EGL is missing: could not load libEGL.so.1; {_DEBIAN_HINT}") from e
+        if "device index" in msg:
+            raise ContextError(f"EGL: {msg}") from e
+        raise ContextError(f"could not create an OpenGL {GL_REQUIRED // 100}.{GL_REQUIRED % 100 // 10} "
+                           f"core context through EGL ({msg}); {_DEBIAN_HINT}") from e
+    if ctx.version_code < GL_REQUIRED:
+        version = ctx.info.get("GL_VERSION", ctx.version_code)
+        ctx.release()
+        raise ContextError(f"OpenGL 3.3 is required but the driver offers {version}; {_DEBIAN_HINT}")
+    return ctx
+
+
+def _egl_loader() -> Callable[[bytes], int]:
+    lib = ctypes.CDLL(ctypes.util.find_library("EGL") or "libEGL.so.1")
+    get = lib.eglGetProcAddress
+    get.restype, get.argtypes = ctypes.c_void_p, [ctypes.c_char_p]
+    return lambda name: get(name) or 0
+
+
+class RawGL:
+    """The handful of GL entry points moderngl does not wrap."""
+
+    FRAMEBUFFER = 0x8D40
+    COLOR_ATTACHMENT0 = 0x8CE0
+    DEPTH_ATTACHMENT = 0x8D00
+    STENCIL_TEST = 0x0B90
+
+    def __init__(self, loader: Callable[[bytes], int] | None = None) -> None:
+        loader = loader or _egl_loader()
+        self._fns: dict[str, Callable] = {}
+        self._loader = loader
+
+    def _fn(self, name: str, *argtypes) -> Callable:
+        fn = self._fns.get(name)
+        if fn is None:
+            addr = self._loader(name.encode())
+            if not addr:
+                raise ContextError(f"the GL driver does not export {name}")
+            fn = ctypes.CFUNCTYPE(None, *argtypes)(addr)
+            self._fns[name] = fn
+        return fn
+
+    def framebuffer_texture(self, fbo_glo: int, attachment: int, texture_glo: int, level: int = 0) -> None:
+        """``glFramebufferTexture`` on framebuffer ``fbo_glo``: attaches every layer (all six
+        faces of a cube map), so a geometry shader can pick one with ``gl_Layer``."""
+        bind = self._fn("glBindFramebuffer", ctypes.c_uint, ctypes.c_uint)
+        attach = self._fn("glFramebufferTexture", ctypes.c_uint, ctypes.c_uint, ctypes.c_uint, ctypes.c_int)
+        bind(self.FRAMEBUFFER, fbo_glo)
+        attach(self.FRAMEBUFFER, attachment, texture_glo, level)
+        bind(self.FRAMEBUFFER, 0)
+
+    def gen_framebuffer(self) -> int:
+        gen = self._fn("glGenFramebuffers", ctypes.c_int, ctypes.POINTER(ctypes.c_uint))
+        out = ctypes.c_uint(0)
+        gen(1, ctypes.byref(out))
+        return out.value
+
+    def delete_framebuffer(self, glo: int) -> None:
+        delete = self._fn("glDeleteFramebuffers", ctypes.c_int, ctypes.POINTER(ctypes.c_uint))
+        delete(1, ctypes.byref(ctypes.c_uint(glo)))
+
+    def stencil(self, enable: bool, func: int = 0x0207, ref: int = 0, mask: int = 0xFF,
+                op: tuple[int, int, int] = (0x1E00, 0x1E00, 0x1E00), write_mask: int = 0xFF) -> None:
+        """Stencil test state (defaults: GL_ALWAYS, keep/keep/keep)."""
+        enable_fn = self._fn("glEnable" if enable else "glDisable", ctypes.c_uint)
+        enable_fn(self.STENCIL_TEST)
+        if enable:
+            self._fn("glStencilFunc", ctypes.c_uint, ctypes.c_int, ctypes.c_uint)(func, ref, mask)
+            self._fn("glStencilOp", ctypes.c_uint, ctypes.c_uint, ctypes.c_uint)(*op)
+            self._fn("glStencilMask", ctypes.c_uint)(write_mask)

@@ -1,0 +1,201 @@
+"""GPU copies of a scene's meshes, textures and lights, kept while they are unchanged.
+
+Vertex buffers are keyed by ``Geometry.uid``, textures by the array's identity, and the
+light buffer is rebuilt only when a light (or the light list) changed. Whatever the scene
+no longer references is released at the next sync, so removing an object frees its memory.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import moderngl
+import numpy as np
+
+from .scene import Scene
+
+# Interleaved vertex layout: position, normal, texcoord, colour.
+VERTEX_FORMAT = "3f 3f 2f 3f"
+VERTEX_ATTRS = ("in_position", "in_normal", "in_texcoord_0", "in_color")
+# Per light: centre, the three semi-axes (columns of R diag(r)), colour * intensity.
+LIGHT_FORMAT = "3f 3f 3f 3f 3f"
+LIGHT_ATTRS = ("in_center", "in_axis_x", "in_axis_y", "in_axis_z", "in_color")
+LIGHT_FLOATS = 15
+
+
+@dataclass
+class GpuMesh:
+    vbo: moderngl.Buffer
+    ibo: moderngl.Buffer
+    count: int
+    nbytes: int
+
+
+@dataclass
+class DrawItem:
+    """One part of a mesh instance, ready to draw."""
+    mesh: GpuMesh
+    model: np.ndarray        # 4x4 float64, object -> world
+    albedo: tuple
+    specular: tuple
+    power: float
+    texture: moderngl.Texture
+    kind: str
+
+
+def pack_lights(lights) -> np.ndarray:
+    """(N, 15) float32 rows of LIGHT_FORMAT; lights that cannot contribute are left out."""
+    rows = []
+    for light in lights:
+        color = np.asarray(light.color, np.float64) * float(light.intensity)
+        if not color.any():
+            continue
+        axes = np.asarray(light.rotation_matrix(), np.float64) * np.asarray(light.radii, np.float64)
+        rows.append(np.concatenate([light.position, axes[:, 0], axes[:, 1], axes[:, 2], color]))
+    if not rows:
+        return np.zeros((0, LIGHT_FLOATS), np.float32)
+    return np.asarray(rows, np.float32)
+
+
+class GpuScene:
+    def __init__(self, ctx: moderngl.Context) -> None:
+        self.ctx = ctx
+        self.meshes: dict[int, GpuMesh] = {}
+        self.textures: dict[int, tuple[object, moderngl.Texture]] = {}
+        self._vaos: dict[tuple[int, int], moderngl.VertexArray] = {}
+        self.white = ctx.texture((1, 1), 4, b"\xff\xff\xff\xff")
+        self.light_vbo: moderngl.Buffer | None = None
+        self.light_count = 0
+        self._light_key: tuple | None = None
+        self._light_vaos: dict[int, moderngl.VertexArray] = {}
+        self.items: list[DrawItem] = []
+
+    # -- meshes ---------------------------------------------------------------------------
+    def _mesh(self, geometry) -> GpuMesh:
+        gm = self.meshes.get(geometry.uid)
+        if gm is None:
+            n = len(geometry.positions)
+            uv = geometry.texcoords if geometry.texcoords is not None else np.zeros((n, 2), np.float32)
+            col = geometry.colors if geometry.colors is not None else np.ones((n, 3), np.float32)
+            data = np.hstack([geometry.positions, geometry.normals, uv, col]).astype(np.float32)
+            idx = np.ascontiguousarray(geometry.indices, dtype=np.uint32)
+            vbo, ibo = self.ctx.buffer(data.tobytes()), self.ctx.buffer(idx.tobytes())
+            gm = GpuMesh(vbo, ibo, idx.size, vbo.size + ibo.size)
+            self.meshes[geometry.uid] = gm
+        return gm
+
+    def _texture(self, image) -> moderngl.Texture:
+        if image is None:
+            return self.white
+        entry = self.textures.get(id(image))
+        if entry is None or entry[0] is not image:
+            img = np.ascontiguousarray(np.asarray(image, np.uint8))
+            if img.ndim == 2:
+                img = np.repeat(img[:, :, None], 3, axis=2)
+            if img.shape[2] == 3:
+                img = np.concatenate([img, np.full(img.shape[:2] + (1,), 255, np.uint8)], axis=2)
+            # GL rows start at the bottom; glTF/OBJ images start at the top with v = 0 at the
+            # bottom (trimesh flips v for glTF), so upload as-is flipped.
+            tex = self.ctx.texture((img.shape[1], img.shape[0]), 4, img[::-1].tobytes(),
+                                   internal_format=0x8C43)  # GL_SRGB8_ALPHA8: decoded on fetch
+            tex.build_mipmaps()
+            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            tex.repeat_x = tex.repeat_y = True
+            entry = (image, tex)
+            self.textures[id(image)] = entry
+        return entry[1]
+
+    def vao(self, program: moderngl.Program, mesh: GpuMesh) -> moderngl.VertexArray:
+        key = (program.glo, id(mesh))
+        vao = self._vaos.get(key)
+        if vao is None:
+            names = [a for a in VERTEX_ATTRS if a in program]
+            # Attributes a program does not use are skipped in the layout ("3x4" = 12 bytes).
+            fmt = " ".join(f if a in names else f"{f[0]}x4" for f, a in zip(VERTEX_FORMAT.split(), VERTEX_ATTRS))
+            vao = self.ctx.vertex_array(program, [(mesh.vbo, fmt, *names)], mesh.ibo)
+            self._vaos[key] = vao
+        return vao
+
+    # -- lights ---------------------------------------------------------------------------
+    def _sync_lights(self, scene: Scene) -> None:
+        lights = scene.lights
+        key = (scene.structure_version, max((l.version for l in lights), default=0), len(lights))
+        if key == self._light_key:
+            return
+        self._light_key = key
+        data = pack_lights(lights)
+        self.light_count = len(data)
+        if self.light_vbo is not None and self.light_vbo.size >= max(data.nbytes, 4):
+            if data.nbytes:
+                self.light_vbo.write(data.tobytes())
+            return
+        self._release_light_vbo()
+        # Grow geometrically so a scene that keeps adding lights does not reallocate each time.
+        size = max(4, data.nbytes, 2 * (self.light_vbo.size if self.light_vbo else 0))
+        self.light_vbo = self.ctx.buffer(reserve=size)
+        if data.nbytes:
+            self.light_vbo.write(data.tobytes())
+
+    def light_vao(self, program: moderngl.Program) -> moderngl.VertexArray:
+        vao = self._light_vaos.get(program.glo)
+        if vao is None:
+            vao = self.ctx.vertex_array(program, [(self.light_vbo, LIGHT_FORMAT, *LIGHT_ATTRS)])
+            self._light_vaos[program.glo] = vao
+        return vao
+
+    def _release_light_vbo(self) -> None:
+        for vao in self._light_vaos.values():
+            vao.release()
+        self._light_vaos.clear()
+        if self.light_vbo is not None:
+            self.light_vbo.release()
+            self.light_vbo = None
+
+    # -- frame ----------------------------------------------------------------------------
+    def sync(self, scene: Scene) -> None:
+        """Upload what changed, release what is gone, and build this frame's draw list."""
+        items, used_meshes, used_tex = [], set(), set()
+        for inst in scene.meshes:
+            for part, material in zip(inst.parts, inst.part_materials()):
+                gm = self._mesh(part.geometry)
+                used_meshes.add(part.geometry.uid)
+                tex = self._texture(material.texture)
+                if material.texture is not None:
+                    used_tex.add(id(material.texture))
+                items.append(DrawItem(gm, inst.transform @ part.transform, tuple(material.albedo),
+                                      tuple(material.specular_rgb), float(material.specular_power),
+                                      tex, material.kind))
+        for uid in [u for u in self.meshes if u not in used_meshes]:
+            gm = self.meshes.pop(uid)
+            for key in [k for k in self._vaos if k[1] == id(gm)]:
+                self._vaos.pop(key).release()
+            gm.vbo.release()
+            gm.ibo.release()
+        for key in [k for k in self.textures if k not in used_tex]:
+            self.textures.pop(key)[1].release()
+        self.items = items
+        self._sync_lights(scene)
+
+    @property
+    def nbytes(self) -> int:
+        tex = sum(t.width * t.height * 4 * 4 // 3 for _, t in self.textures.values())
+        lights = self.light_vbo.size if self.light_vbo is not None else 0
+        return sum(m.nbytes for m in self.meshes.values()) + tex + lights
+
+    def release(self) -> None:
+        self.sync_empty()
+        self.white.release()
+
+    def sync_empty(self) -> None:
+        for vao in self._vaos.values():
+            vao.release()
+        self._vaos.clear()
+        for gm in self.meshes.values():
+            gm.vbo.release()
+            gm.ibo.release()
+        self.meshes.clear()
+        for _, tex in self.textures.values():
+            tex.release()
+        self.textures.clear()
+        self._release_light_vbo()
+        self._light_key = None
+        self.items = []

@@ -1,0 +1,609 @@
+"""GPU-ready triangle geometry: validation, built-in primitives and mesh files (via trimesh).
+
+Texture coordinates follow the OpenGL convention (v = 0 at the bottom of the image),
+which is what trimesh produces for every format; texture arrays keep the file's row
+order (row 0 = top), so a GL upload flips the rows.
+"""
+
+from __future__ import annotations
+
+import functools
+import itertools
+import json
+import numbers
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from trimesh.visual.color import ColorVisuals
+from trimesh.visual.material import PBRMaterial, SimpleMaterial
+from trimesh.visual.texture import TextureVisuals
+
+from rawk import scene as _scene
+from rawk.errors import SceneError
+
+__all__ = [
+    "MAX_FILE_BYTES",
+    "MAX_TRIANGLES",
+    "MESH_FORMATS",
+    "PRIMITIVES",
+    "Geometry",
+    "Part",
+    "load_mesh_file",
+    "parts_from_trimesh",
+    "primitive",
+]
+
+MAX_FILE_BYTES = 512 * 2**20
+MAX_TRIANGLES = 20_000_000
+MESH_FORMATS = (".glb", ".gltf", ".obj", ".ply", ".stl")
+
+_uids = itertools.count(1)
+_GREY = (0.5, 0.5, 0.5)
+
+
+class _EmptyMesh(SceneError):
+    """A mesh with no valid triangles (a file may still have other, valid parts)."""
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.ascontiguousarray(a)
+    a.setflags(write=False)
+    return a
+
+
+# --------------------------------------------------------------------------- geometry
+
+
+class Geometry:
+    """Immutable triangle arrays ready for GL; build with :meth:`from_arrays`.
+
+    ``positions``/``normals`` float32 (N, 3) (normals unit length), ``texcoords`` float32
+    (N, 2) or None, ``colors`` float32 (N, 3) linear RGB or None, ``indices`` uint32 (M, 3)
+    with counter-clockwise front faces. ``uid`` is unique per Geometry (GPU-buffer key),
+    ``bounds`` is the float64 (2, 3) min/max of the positions.
+    """
+
+    positions: np.ndarray
+    normals: np.ndarray
+    texcoords: np.ndarray | None
+    colors: np.ndarray | None
+    indices: np.ndarray
+    uid: int
+    name: str
+    bounds: np.ndarray
+
+    def __init__(self, *args, **kwargs):
+        raise TypeError("use Geometry.from_arrays(...) to build a validated Geometry")
+
+    def __setattr__(self, name, value):
+        raise AttributeError("Geometry is immutable")
+
+    def __repr__(self) -> str:
+        return (f"Geometry(name={self.name!r}, uid={self.uid}, vertices={len(self.positions)}, "
+                f"triangles={len(self.indices)})")
+
+    @classmethod
+    def from_arrays(cls, positions, indices, normals=None, texcoords=None, colors=None,
+                    name: str = "mesh") -> Geometry:
+        """Validate and repair mesh arrays.
+
+        Vertices with NaN/Inf are dropped with their triangles, zero-area triangles are
+        dropped, unreferenced vertices removed; missing, non-finite or zero normals are
+        replaced by area-weighted vertex normals. Indices must be integral and in range.
+        """
+        label = f"mesh '{name}'"
+        pos = _array(positions, 3, "positions", label)
+        n = len(pos)
+        with np.errstate(over="ignore"):  # float64 beyond float32 range becomes inf: dropped
+            pos = pos.astype(np.float32)
+        idx = _indices(indices, n, label)
+        extra = {key: None if value is None else _array(value, width, key, label, n)
+                 for key, value, width in (("normals", normals, 3), ("texcoords", texcoords, 2),
+                                           ("colors", colors, (3, 4)))}
+
+        # Keep triangles whose corners are finite and that have area at float32 precision.
+        finite = np.isfinite(pos).all(axis=1)
+        corners = pos.astype(np.float64)[idx]
+        with np.errstate(invalid="ignore", over="ignore"):
+            cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+            twice_area = np.linalg.norm(cross, axis=1)
+            longest = np.max([np.sum((corners[:, i] - corners[:, (i + 1) % 3]) ** 2, axis=1)
+                              for i in range(3)], axis=0)
+            keep = finite[idx].all(axis=1) & (twice_area > 1e-10 * longest)
+        if not keep.any():
+            raise _EmptyMesh(f"{label} has no valid triangles")
+        idx, cross = idx[keep], cross[keep]
+
+        used = np.zeros(n, dtype=bool)
+        used[idx] = True
+        remap = np.cumsum(used) - 1
+        idx = remap[idx]
+        pos = pos[used]
+        m = len(pos)
+
+        # Area-weighted vertex normals: |cross| is twice the triangle's area.
+        summed = np.stack([np.bincount(idx.ravel(), weights=np.repeat(cross[:, k], 3),
+                                       minlength=m) for k in range(3)], axis=1)
+        length = np.linalg.norm(summed, axis=1)
+        # Where adjacent faces cancel out, fall back to any one adjacent face's normal.
+        face_unit = cross / np.linalg.norm(cross, axis=1, keepdims=True)
+        fallback = np.empty((m, 3))
+        fallback[idx.ravel()] = np.repeat(face_unit, 3, axis=0)
+        computed = np.where(length[:, None] > 0, summed / np.maximum(length, 1e-300)[:, None],
+                            fallback)
+        if extra["normals"] is not None:
+            given = extra["normals"][used].astype(np.float64)
+            with np.errstate(invalid="ignore", over="ignore"):
+                glen = np.linalg.norm(given, axis=1)
+                ok = np.isfinite(given).all(axis=1) & (glen > 1e-12) & np.isfinite(glen)
+            computed[ok] = given[ok] / glen[ok, None]
+
+        texcoords = extra["texcoords"]
+        if texcoords is not None:
+            texcoords = np.nan_to_num(texcoords[used], nan=0.0, posinf=0.0, neginf=0.0)
+        colors = extra["colors"]
+        if colors is not None:
+            colors = np.clip(np.nan_to_num(colors[used, :3], nan=0.0, posinf=0.0, neginf=0.0),
+                             0.0, None)
+
+        g = object.__new__(cls)
+        d = g.__dict__
+        d["positions"] = _frozen(pos)
+        d["normals"] = _frozen(computed.astype(np.float32))
+        d["texcoords"] = None if texcoords is None else _frozen(texcoords.astype(np.float32))
+        d["colors"] = None if colors is None else _frozen(colors.astype(np.float32))
+        d["indices"] = _frozen(idx.astype(np.uint32))
+        d["uid"] = next(_uids)
+        d["name"] = str(name)
+        d["bounds"] = _frozen(np.array([pos.min(axis=0), pos.max(axis=0)], dtype=np.float64))
+        return g
+
+
+def _array(value, width, what: str, label: str, rows: int | None = None) -> np.ndarray:
+    """A numeric (rows, width) array; width may be a tuple of allowed widths."""
+    widths = width if isinstance(width, tuple) else (width,)
+    shape = f"(N, {' or '.join(map(str, widths))})"
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError) as e:
+        raise SceneError(f"{label}: {what} must be a numeric {shape} array ({e})") from None
+    if a.dtype.kind not in "iuf" or a.ndim != 2 or a.shape[1] not in widths:
+        raise SceneError(f"{label}: {what} must be a numeric {shape} array, got shape "
+                         f"{a.shape} of {a.dtype}")
+    if rows is not None and len(a) != rows:
+        raise SceneError(f"{label}: {what} has {len(a)} rows, expected one per vertex ({rows})")
+    return a
+
+
+def _indices(value, n: int, label: str) -> np.ndarray:
+    try:
+        a = np.asarray(value)
+    except (ValueError, TypeError) as e:
+        raise SceneError(f"{label}: indices must be an integer (M, 3) array ({e})") from None
+    if a.ndim == 1 and a.size % 3 == 0:
+        a = a.reshape(-1, 3)
+    if a.dtype.kind not in "iuf" or a.ndim != 2 or a.shape[1] != 3:
+        raise SceneError(f"{label}: indices must be an integer (M, 3) array, got shape "
+                         f"{a.shape} of {a.dtype}")
+    if a.size == 0:
+        raise _EmptyMesh(f"{label} has no valid triangles")
+    if a.dtype.kind == "f":
+        bad = ~np.isfinite(a) | (a != np.round(a))
+        if bad.any():
+            raise SceneError(f"{label}: indices must be integers, got {float(a[bad][0]):g}")
+    low, high = a.min(), a.max()
+    if low < 0 or high >= n:
+        raise SceneError(f"{label}: index {low if low < 0 else high} is out of range "
+                         f"for {n} vertices")
+    return a.astype(np.int64)
+
+
+# --------------------------------------------------------------------------- parts
+
+
+@dataclass(frozen=True, eq=False)
+class Part:
+    """One drawable piece of a mesh: geometry, its own material and its model matrix."""
+
+    geometry: Geometry
+    material: _scene.Material
+    transform: np.ndarray = field(default_factory=lambda: np.eye(4))
+
+    def __post_init__(self):
+        if not isinstance(self.geometry, Geometry):
+            raise SceneError(f"Part.geometry: expected a Geometry, got "
+                             f"{type(self.geometry).__name__}")
+        if not isinstance(self.material, _scene.Material):
+            raise SceneError(f"Part.material: expected a Material, got "
+                             f"{type(self.material).__name__}")
+        try:
+            object.__setattr__(self, "transform", _scene._matrix4(self.transform))
+        except _scene._Invalid as e:
+            raise SceneError(f"Part.transform{e.suffix}: {e.what}") from None
+
+
+# A loaded part before its Material is made: geometry, Material kwargs, transform.
+_Entry = tuple[Geometry, dict, np.ndarray]
+
+
+def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+def _convert(mesh: trimesh.Trimesh, name: str, srgb_colors: bool) -> tuple[Geometry, dict]:
+    """A trimesh mesh's arrays and material, as a Geometry and Material kwargs."""
+    positions, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    normals = np.asarray(mesh.vertex_normals)  # the file's normals where it has them
+    texcoords = vertex_colors = None
+    material: dict = {"albedo": _GREY, "name": ""}
+    visual = mesh.visual
+    if isinstance(visual, TextureVisuals):
+        source, image = visual.material, None
+        uv = visual.uv
+        if uv is not None and len(uv) == len(positions):
+            texcoords = uv
+        if isinstance(source, PBRMaterial):
+            # glTF's default baseColorFactor is white
+            factor = np.full(4, 255) if source.baseColorFactor is None else source.baseColorFactor
+            material["albedo"] = tuple(np.asarray(factor[:3]) / 255.0)
+            if source.alphaMode == "BLEND":
+                material.update(kind="transparent", opacity=float(factor[3]) / 255.0)
+            image = source.baseColorTexture
+        elif isinstance(source, SimpleMaterial):
+            material["albedo"] = tuple(np.asarray(source.diffuse[:3]) / 255.0)
+            image = source.image
+        if source is not None and isinstance(getattr(source, "name", None), str):
+            material["name"] = source.name
+        if image is not None and texcoords is not None:
+            try:  # trimesh decodes images lazily: a broken one fails only here
+                material["texture"] = _scene._texture(image)
+            except (_scene._Invalid, OSError, ValueError) as e:
+                raise SceneError(f"mesh '{name}': its texture cannot be decoded ({e})") from None
+        vertex_colors = visual.vertex_attributes.get("color")
+    elif isinstance(visual, ColorVisuals) and visual.kind == "vertex":
+        vertex_colors = visual.vertex_colors
+    elif isinstance(visual, ColorVisuals) and visual.kind == "face":
+        # Give every triangle its own corners so a face colour becomes a vertex colour.
+        vertex_colors = np.repeat(visual.face_colors, 3, axis=0)
+        positions, normals = positions[faces].reshape(-1, 3), normals[faces].reshape(-1, 3)
+        faces = np.arange(len(positions)).reshape(-1, 3)
+
+    colors = None
+    if vertex_colors is not None and len(vertex_colors) == len(positions):
+        colors = np.asarray(vertex_colors)[:, :3] / 255.0
+        if srgb_colors:
+            colors = _srgb_to_linear(colors)
+    geometry = Geometry.from_arrays(positions, faces, normals=normals, texcoords=texcoords,
+                                    colors=colors, name=name)
+    return geometry, material
+
+
+def _entries(obj, srgb_colors: bool) -> list[_Entry]:
+    """Parts of a trimesh Trimesh or Scene (node transforms composed by trimesh)."""
+    if isinstance(obj, trimesh.Trimesh):
+        nodes = [(np.eye(4), "mesh", obj)]
+    elif isinstance(obj, trimesh.Scene):
+        nodes = []
+        for node in obj.graph.nodes_geometry:
+            matrix, key = obj.graph[node]
+            nodes.append((matrix, key, obj.geometry[key]))
+    else:
+        raise SceneError(f"expected a trimesh.Trimesh or trimesh.Scene, got {type(obj).__name__}")
+    unique = {id(m): m for _, _, m in nodes if isinstance(m, trimesh.Trimesh) and len(m.faces)}
+    if not unique:
+        raise SceneError("has no triangles (only points, lines or nothing)")
+    triangles = sum(len(m.faces) for m in unique.values())
+    if triangles > MAX_TRIANGLES:
+        raise SceneError(f"has {triangles:,} triangles, more than the limit of {MAX_TRIANGLES:,}")
+
+    converted: dict[int, tuple[Geometry, dict] | None] = {}  # instanced meshes share a Geometry
+    entries = []
+    for matrix, key, mesh in nodes:
+        if id(mesh) not in unique:
+            continue  # points, lines or empty: nothing to shade
+        if id(mesh) not in converted:
+            try:
+                converted[id(mesh)] = _convert(mesh, str(key), srgb_colors)
+            except _EmptyMesh:
+                converted[id(mesh)] = None  # one degenerate part must not reject a whole file
+        if converted[id(mesh)] is not None:
+            geometry, material = converted[id(mesh)]
+            entries.append((geometry, material, _scene._matrix4(np.asarray(matrix, np.float64))))
+    if not entries:
+        raise SceneError("has no valid triangles (all are degenerate or have non-finite vertices)")
+    return entries
+
+
+def _parts(entries: list[_Entry]) -> list[Part]:
+    # Fresh Materials each time: editing one instance's material must not edit the cache.
+    return [Part(g, _scene.Material(**m), t) for g, m, t in entries]
+
+
+def parts_from_trimesh(obj: trimesh.Trimesh | trimesh.Scene) -> list[Part]:
+    """Parts of an in-memory trimesh object (its vertex colours taken as sRGB display colours)."""
+    try:
+        return _parts(_entries(obj, srgb_colors=True))
+    except SceneError as e:
+        raise SceneError(f"{type(obj).__name__}: {e}") from None
+
+
+# --------------------------------------------------------------------------- mesh files
+
+_file_cache: dict[Path, tuple[tuple[int, int], list[_Entry]]] = {}
+
+
+def load_mesh_file(path: str | Path) -> list[Part]:
+    """Load OBJ, PLY, STL, glTF or GLB with node transforms and the file's own materials.
+
+    The same unchanged file (absolute path, mtime, size) gives the same Geometry objects.
+    """
+    path = Path(path)
+    shown, ext = str(path), path.suffix.lower()
+    if ext not in MESH_FORMATS:
+        raise SceneError(f"{shown}: unsupported mesh format '{path.suffix}'; expected one of "
+                         f"{', '.join(MESH_FORMATS)}")
+    try:
+        st = path.stat()
+    except FileNotFoundError:
+        raise SceneError(f"{shown}: no such mesh file (looked for {path.absolute()})") from None
+    except OSError as e:
+        raise SceneError(f"{shown}: cannot read mesh file ({e.strerror or e})") from None
+    if not path.is_file():
+        raise SceneError(f"{shown}: expected a mesh file, found a directory or special file")
+    if st.st_size > MAX_FILE_BYTES:
+        raise SceneError(f"{shown}: mesh file is {st.st_size / 2**20:.0f} MiB, more than the "
+                         f"limit of {MAX_FILE_BYTES // 2**20} MiB")
+    key, stamp = path.resolve(), (st.st_mtime_ns, st.st_size)
+    cached = _file_cache.get(key)
+    if cached is not None and cached[0] == stamp:
+        return _parts(cached[1])
+    try:
+        _precheck(path, ext)
+        try:
+            loaded = trimesh.load(str(path), force="scene", process=False)
+            # glTF stores linear vertex colours; PLY and OBJ store display (sRGB) colours.
+            entries = _entries(loaded, srgb_colors=ext not in (".glb", ".gltf"))
+        except SceneError:
+            raise
+        except Exception as e:  # trimesh raises anything from KeyError to MemoryError
+            raise SceneError(f"cannot be loaded ({type(e).__name__}: {e})") from None
+    except SceneError as e:
+        raise SceneError(f"{shown}: {e}") from None
+    _file_cache[key] = (stamp, entries)
+    return _parts(entries)
+
+
+def _precheck(path: Path, ext: str) -> None:
+    """Refuse glTF 1.0 and files declaring too many triangles before trimesh allocates them."""
+    if ext in (".glb", ".gltf"):
+        triangles = _gltf_triangles(_gltf_header(path, ext))
+    elif ext == ".ply":
+        triangles = _ply_faces(path)
+    elif ext == ".obj":
+        triangles = _obj_faces(path)
+    else:
+        return  # STL: at most ~10 M triangles fit in MAX_FILE_BYTES
+    if triangles > MAX_TRIANGLES:
+        raise SceneError(f"declares {triangles:,} triangles, more than the limit of "
+                         f"{MAX_TRIANGLES:,}")
+
+
+def _gltf_header(path: Path, ext: str) -> dict:
+    with path.open("rb") as f:
+        if ext == ".glb":
+            head = f.read(20)
+            if len(head) < 20 or head[:4] != b"glTF":
+                raise SceneError("expected a GLB file (starting with 'glTF'), found other data")
+            version = int.from_bytes(head[4:8], "little")
+            if version != 2:
+                raise SceneError(f"is a glTF {version}.0 binary; only glTF 2.0 is supported "
+                                 "(convert it, e.g. with gltf-pipeline or Blender)")
+            text = f.read(int.from_bytes(head[12:16], "little"))
+        else:
+            text = f.read()
+    try:
+        tree = json.loads(text)
+    except (ValueError, RecursionError) as e:
+        raise SceneError(f"has an invalid glTF JSON header ({e})") from None
+    asset = tree.get("asset") if isinstance(tree, dict) else None
+    version = asset.get("version") if isinstance(asset, dict) else None
+    if not isinstance(tree, dict) or isinstance(tree.get("meshes"), dict) or \
+            (version is not None and not str(version).startswith("2")):
+        raise SceneError(f"is glTF {version or '1.0'}; only glTF 2.0 is supported "
+                         "(convert it, e.g. with gltf-pipeline or Blender)")
+    required = tree.get("extensionsRequired")
+    if isinstance(required, list) and "KHR_draco_mesh_compression" in required:
+        raise SceneError("uses Draco mesh compression (KHR_draco_mesh_compression), which "
+                         "cannot be decoded; export it without Draco")
+    return tree
+
+
+def _gltf_triangles(tree: dict) -> int:
+    """Triangles the file's meshes declare (each mesh once, however many nodes use it)."""
+    try:
+        accessors, total = tree.get("accessors", []), 0
+        for mesh in tree.get("meshes", []):
+            for prim in mesh.get("primitives", []):
+                mode = prim.get("mode", 4)
+                if mode not in (4, 5, 6):
+                    continue  # points and lines
+                source = prim["indices"] if "indices" in prim else prim["attributes"]["POSITION"]
+                count = int(accessors[source]["count"])
+                total += count // 3 if mode == 4 else max(count - 2, 0)
+        return total
+    except (KeyError, IndexError, TypeError, ValueError, AttributeError):
+        return 0  # malformed: trimesh reports it in its own words
+
+
+def _ply_faces(path: Path) -> int:
+    with path.open("rb") as f:
+        header = f.read(65536)
+    end = header.find(b"end_header")
+    for line in header[:end if end >= 0 else None].splitlines():
+        words = line.split()
+        if len(words) == 3 and words[:2] == [b"element", b"face"] and words[2].isdigit():
+            return int(words[2])
+    return 0
+
+
+def _obj_faces(path: Path) -> int:
+    count, tail = 0, b"\n"
+    with path.open("rb") as f:
+        while chunk := f.read(1 << 24):
+            data = tail + chunk
+            count += data.count(b"\nf ") + data.count(b"\nf\t")
+            tail = data[-2:]  # a match may straddle two chunks
+    return count
+
+
+# --------------------------------------------------------------------------- primitives
+
+# Parameters of each primitive, as the scene file spells them.
+PRIMITIVES: dict[str, tuple[str, ...]] = {
+    "plane": ("size",),
+    "box": ("extents",),
+    "sphere": ("radius", "segments"),
+    "cylinder": ("radius", "height", "segments"),
+    "capsule": ("radius", "height", "segments"),
+}
+_DEFAULTS = {"size": (1.0, 1.0), "extents": (1.0, 1.0, 1.0), "radius": 0.5, "height": 1.0}
+_SEGMENTS = {"sphere": 40, "cylinder": 48, "capsule": 40}
+
+
+def primitive(kind: str, **params) -> Geometry:
+    """A built-in shape centred at the origin (plane in y = 0; cylinder and capsule along y).
+
+    plane: ``size`` [x, z] (default [1, 1]); box: ``extents`` [x, y, z] (default [1, 1, 1]);
+    sphere: ``radius`` (0.5); cylinder, capsule: ``radius`` (0.5), ``height`` (1, end to end);
+    sphere, cylinder, capsule: ``segments`` around the axis (3..1024). Same parameters give
+    the same Geometry.
+    """
+    if kind not in PRIMITIVES:
+        raise SceneError(f"unknown primitive {kind!r}{_scene._suggest(kind, PRIMITIVES)}; "
+                         f"expected one of {', '.join(PRIMITIVES)}")
+    for name in params:
+        if name not in PRIMITIVES[kind]:
+            raise SceneError(f"{kind}: unknown parameter {name!r}"
+                             f"{_scene._suggest(name, PRIMITIVES[kind])}; expected one of "
+                             f"{', '.join(PRIMITIVES[kind])}")
+    values = {}
+    for name in PRIMITIVES[kind]:
+        value = params.get(name, _SEGMENTS[kind] if name == "segments" else _DEFAULTS.get(name))
+        try:
+            if name == "segments":
+                values[name] = _segments(value)
+            elif name in ("size", "extents"):
+                values[name] = _scene._vector(len(_DEFAULTS[name]), _scene._positive)(value)
+            else:
+                values[name] = _scene._positive(value)
+        except _scene._Invalid as e:
+            raise _scene.FieldError(kind, name, e.what, e.suffix) from None
+    if kind == "capsule" and values["height"] < 2.0 * values["radius"]:
+        raise _scene.FieldError(kind, "height", f"expected a number >= 2 * radius "
+                                f"({2.0 * values['radius']:g}; height is end to end), "
+                                f"got {values['height']:g}")
+    return _build(kind, tuple(values.items()))
+
+
+def _segments(value) -> int:
+    if (isinstance(value, bool) or not isinstance(value, numbers.Integral)
+            or not 3 <= value <= 1024):
+        raise _scene._Invalid(f"expected an integer in [3, 1024], got {_scene._show(value)}")
+    return int(value)
+
+
+@functools.lru_cache(maxsize=256)  # Geometry is immutable, so equal primitives can share
+def _build(kind: str, items: tuple) -> Geometry:
+    p = dict(items)
+    if kind == "plane":
+        return _plane(*p["size"])
+    if kind == "box":
+        return _box(*p["extents"])
+    r, segments = p["radius"], p["segments"]
+    if kind == "sphere":
+        theta = np.linspace(0.0, np.pi, max(2, segments // 2) + 1)
+        profile = np.stack([r * np.sin(theta), r * np.cos(theta), np.sin(theta), np.cos(theta),
+                            1.0 - theta / np.pi], axis=1)
+        return _from_parts("sphere", [_revolve(profile, segments)])
+    h = p["height"] / 2.0
+    if kind == "cylinder":
+        side = _revolve(np.array([[r, h, 1, 0, 1], [r, -h, 1, 0, 0]], float), segments)
+        top = _revolve(np.array([[0, h, 0, 1, 0], [r, h, 0, 1, 0]], float), segments, cap=(r, 1))
+        bottom = _revolve(np.array([[r, -h, 0, -1, 0], [0, -h, 0, -1, 0]], float), segments,
+                          cap=(r, -1))
+        return _from_parts("cylinder", [side, top, bottom])
+    # capsule: two hemispheres whose equators are joined by the straight side
+    theta = np.linspace(0.0, np.pi / 2.0, max(2, segments // 4) + 1)
+    top = np.stack([r * np.sin(theta), h - r + r * np.cos(theta), np.sin(theta), np.cos(theta)], 1)
+    bottom = top[::-1] * (1, -1, 1, -1)
+    profile = np.concatenate([top, bottom])
+    profile = np.column_stack([profile, (profile[:, 1] + h) / (2.0 * h)])
+    return _from_parts("capsule", [_revolve(profile, segments)])
+
+
+def _revolve(profile: np.ndarray, segments: int, cap: tuple[float, int] | None = None):
+    """Surface of revolution about y of profile rows (rho, y, n_rho, n_y, v), listed
+    top to bottom along the outline so that faces wind counter-clockwise outside.
+    Caps get planar texcoords instead of (angle, v)."""
+    phi = np.linspace(0.0, 2.0 * np.pi, segments + 1)
+    s, c = np.sin(phi), np.cos(phi)
+    rho = np.where(np.abs(profile[:, :1]) < 1e-12, 0.0, profile[:, :1])  # exact poles
+    ones = np.ones_like(phi)
+    pos = np.stack([rho * s, profile[:, 1:2] * ones, rho * c], axis=-1).reshape(-1, 3)
+    nrm = np.stack([profile[:, 2:3] * s, profile[:, 3:4] * ones, profile[:, 2:3] * c],
+                   axis=-1).reshape(-1, 3)
+    if cap is None:
+        uv = np.stack([np.broadcast_to(phi / (2.0 * np.pi), (len(profile), len(phi))),
+                       np.broadcast_to(profile[:, 4:5], (len(profile), len(phi)))],
+                      axis=-1).reshape(-1, 2)
+    else:
+        radius, side = cap
+        uv = np.stack([pos[:, 0] / (2 * radius) + 0.5, -side * pos[:, 2] / (2 * radius) + 0.5], 1)
+    cols = segments + 1
+    i, j = np.meshgrid(np.arange(len(profile) - 1), np.arange(segments), indexing="ij")
+    a = (i * cols + j).ravel()
+    b, d = a + cols, a + 1
+    tris = np.concatenate([np.stack([a, b, b + 1], 1), np.stack([a, b + 1, d], 1)])
+    return pos, nrm, uv, tris
+
+
+def _from_parts(name: str, pieces) -> Geometry:
+    offset, tris = 0, []
+    for pos, _, _, t in pieces:
+        tris.append(t + offset)
+        offset += len(pos)
+    return Geometry.from_arrays(np.concatenate([p[0] for p in pieces]), np.concatenate(tris),
+                                normals=np.concatenate([p[1] for p in pieces]),
+                                texcoords=np.concatenate([p[2] for p in pieces]), name=name)
+
+
+def _plane(sx: float, sz: float) -> Geometry:
+    x, z = sx / 2.0, sz / 2.0
+    pos = np.array([[-x, 0, z], [x, 0, z], [x, 0, -z], [-x, 0, -z]], float)
+    uv = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)  # v = 1 at the far (−z) edge
+    return Geometry.from_arrays(pos, [[0, 1, 2], [0, 2, 3]], normals=np.tile([0, 1, 0], (4, 1)),
+                                texcoords=uv, name="plane")
+
+
+# Per face: outward normal n and in-face axes u, v with u × v = n (so quads wind CCW).
+_BOX_FACES = [
+    ((1, 0, 0), (0, 0, -1), (0, 1, 0)), ((-1, 0, 0), (0, 0, 1), (0, 1, 0)),
+    ((0, 1, 0), (1, 0, 0), (0, 0, -1)), ((0, -1, 0), (1, 0, 0), (0, 0, 1)),
+    ((0, 0, 1), (1, 0, 0), (0, 1, 0)), ((0, 0, -1), (-1, 0, 0), (0, 1, 0)),
+]
+
+
+def _box(ex: float, ey: float, ez: float) -> Geometry:
+    half = np.array([ex, ey, ez]) / 2.0
+    corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
+    pos, nrm, uv, tris = [], [], [], []
+    for k, (n, u, v) in enumerate(_BOX_FACES):
+        n, u, v = (np.array(a, float) for a in (n, u, v))
+        pos.append((n + corners[:, :1] * u + corners[:, 1:] * v) * half)
+        nrm.append(np.tile(n, (4, 1)))
+        uv.append((corners + 1.0) / 2.0)
+        tris += [[4 * k, 4 * k + 1, 4 * k + 2], [4 * k, 4 * k + 2, 4 * k + 3]]
+    return Geometry.from_arrays(np.concatenate(pos), tris, normals=np.concatenate(nrm),
+                                texcoords=np.concatenate(uv), name="box")

@@ -1,0 +1,58 @@
+"""Writing frames to disk: whole files or none (temporary file, then rename)."""
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from .errors import RawkError
+
+
+def encode(path: Path, array: np.ndarray) -> bytes:
+    """The bytes of ``array`` in the format the file name asks for (.png, .npy, .exr)."""
+    suffix = path.suffix.lower()
+    buf = io.BytesIO()
+    if suffix == ".png":
+        Image.fromarray(array).save(buf, format="PNG")
+    elif suffix == ".npy":
+        np.save(buf, array)
+    elif suffix == ".exr":
+        return _encode_exr(array)
+    else:
+        raise RawkError(f"{path}: unsupported output format {suffix or '(none)'!r}; expected .png, .npy or .exr")
+    return buf.getvalue()
+
+
+def _encode_exr(array: np.ndarray) -> bytes:
+    try:
+        import OpenEXR
+    except ImportError:
+        raise RawkError("writing .exr needs OpenEXR: pip install 'rawk[exr]'") from None
+    channels = {"RGB": array} if array.ndim == 3 else {"Z": array}
+    with tempfile.NamedTemporaryFile(suffix=".exr") as tmp:
+        OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION}, channels).write(tmp.name)
+        return Path(tmp.name).read_bytes()
+
+
+def write_all(outputs: dict[Path, np.ndarray]) -> None:
+    """Encode every output first, then move each into place atomically; on any failure
+    nothing new is left behind (files that existed before keep their old contents)."""
+    encoded = {Path(p): encode(Path(p), a) for p, a in outputs.items()}
+    temps: list[tuple[str, Path]] = []
+    try:
+        for path, data in encoded.items():
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            temps.append((tmp, path))
+        for tmp, path in temps:
+            os.replace(tmp, path)
+    finally:
+        for tmp, _ in temps:
+            if os.path.exists(tmp):
+                os.unlink(tmp)

@@ -1,0 +1,236 @@
+"""Assembles the stages a scene needs, owns their targets and times each one on the GPU."""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import moderngl
+import numpy as np
+
+from .errors import ContextError
+from .gpu_scene import GpuScene
+from .scene import Camera, Scene
+from .settings import Settings
+from .shaders import ProgramCache
+from .stages.base import FORMATS, Stage, Target
+
+
+class GpuTimers:
+    """A ring of GL time queries per stage, read ``lag`` frames after they were issued so
+    reading never waits for the GPU. ``collect_now`` is for callers that have already
+    synchronised (a frame read back to the CPU), where the newest results are ready."""
+
+    def __init__(self, ctx: moderngl.Context, lag: int = 3) -> None:
+        self.ctx, self.lag = ctx, lag
+        self._free: list[moderngl.Query] = []
+        self._pending: deque[list[tuple[str, moderngl.Query]]] = deque()
+        self._current: list[tuple[str, moderngl.Query]] = []
+        self.last: dict[str, float] = {}
+
+    def query(self, name: str) -> moderngl.Query:
+        q = self._free.pop() if self._free else self.ctx.query(time=True)
+        self._current.append((name, q))
+        return q
+
+    def end_frame(self) -> None:
+        self._pending.append(self._current)
+        self._current = []
+        while len(self._pending) > self.lag:
+            self._read(self._pending.popleft())
+
+    def collect_now(self) -> dict[str, float]:
+        while self._pending:
+            self._read(self._pending.popleft())
+        return dict(self.last)
+
+    def _read(self, frame: list[tuple[str, moderngl.Query]]) -> None:
+        self.last = {name: q.elapsed / 1e6 for name, q in frame}
+        self._free.extend(q for _, q in frame)
+
+    def release(self) -> None:
+        # moderngl exposes no release for queries; they go with their context.
+        self._free.clear()
+        self._pending.clear()
+        self._current = []
+
+
+@dataclass
+class View:
+    """The camera of this frame, as the stages use it."""
+    camera: Camera
+    view: np.ndarray      # 4x4 float64 world -> view
+    proj: np.ndarray      # 4x4 float64 view -> clip
+    width: int
+    height: int
+
+    @property
+    def ray(self) -> tuple[float, float]:
+        """NDC -> view-space slope per unit depth (symmetric frustum)."""
+        return (1.0 / self.proj[0, 0], 1.0 / self.proj[1, 1])
+
+
+class FrameIO:
+    """What a stage sees while executing: context, programs, scene, view and the slots."""
+
+    def __init__(self, pipeline: "Pipeline", scene: Scene, settings: Settings, view: View) -> None:
+        self.ctx = pipeline.ctx
+        self.programs = pipeline.programs
+        self.gpu = pipeline.gpu_scene
+        self.scene, self.settings, self.view = scene, settings, view
+        self._pipeline = pipeline
+
+    def has(self, slot: str) -> bool:
+        return slot in self._pipeline.written
+
+    def texture(self, slot: str) -> moderngl.Texture:
+        if slot not in self._pipeline.written:
+            raise KeyError(f"slot {slot!r} was not written this frame")
+        return self._pipeline.textures[slot]
+
+    def framebuffer(self, colors: Sequence[str], depth: str | None = None) -> moderngl.Framebuffer:
+        return self._pipeline.framebuffer(tuple(colors), depth)
+
+    def fullscreen(self, program: moderngl.Program) -> None:
+        self._pipeline.fullscreen_vao(program).render(moderngl.TRIANGLES, vertices=3)
+
+    @staticmethod
+    def uniforms(program: moderngl.Program, **values) -> None:
+        """Set uniforms by name, skipping any the compiler removed. Matrices are numpy
+        arrays in maths order (row = output), sent column-major as GLSL expects."""
+        for name, value in values.items():
+            if name not in program:
+                continue
+            if isinstance(value, np.ndarray):
+                program[name].write(np.ascontiguousarray(value.T, np.float32).tobytes())
+            else:
+                program[name].value = value
+
+    def bind(self, program: moderngl.Program, **samplers: str) -> None:
+        """Bind slots to a program's samplers: ``bind(prog, s_depth="depth")``. Units are
+        assigned here, in one place, in the order given."""
+        for unit, (uniform, slot) in enumerate(samplers.items()):
+            self.texture(slot).use(unit)
+            if uniform in program:
+                program[uniform].value = unit
+
+
+class Pipeline:
+    def __init__(self, ctx: moderngl.Context, stages: Sequence[Stage]) -> None:
+        self.ctx = ctx
+        self.stages = list(stages)
+        self.programs = ProgramCache(ctx)
+        self.gpu_scene = GpuScene(ctx)
+        self.timers = GpuTimers(ctx)
+        self.textures: dict[str, moderngl.Texture] = {}
+        self._specs: dict[str, tuple[Target, tuple[int, int]]] = {}
+        self._fbos: dict[tuple, moderngl.Framebuffer] = {}
+        self._fs_vaos: dict[int, moderngl.VertexArray] = {}
+        self.written: set[str] = set()
+        self.size = (0, 0)
+        # What to bind when ours go away (a standalone context starts with none bound).
+        self._outer = ctx.fbo or ctx.detect_framebuffer(0)
+        max_size = ctx.info["GL_MAX_TEXTURE_SIZE"]
+        vp = ctx.info.get("GL_MAX_VIEWPORT_DIMS", (max_size, max_size))
+        self.max_size = (min(max_size, vp[0]), min(max_size, vp[1]))
+
+    # -- targets --------------------------------------------------------------------------
+    def _allocate(self, wanted: Mapping[str, Target], size: tuple[int, int]) -> None:
+        for slot in [s for s in self.textures if s not in wanted]:
+            self._free(slot)
+        for slot, target in wanted.items():
+            w = max(1, int(size[0] * target.scale))
+            h = max(1, int(size[1] * target.scale))
+            if self._specs.get(slot) == (target, (w, h)):
+                continue
+            self._free(slot)
+            comps, dtype, _ = FORMATS[target.format]
+            try:
+                if target.is_depth:
+                    tex = self.ctx.depth_texture((w, h))
+                else:
+                    fmt = {"internal_format": 0x8C43} if target.format == "srgba8" else {}
+                    tex = self.ctx.texture((w, h), comps, dtype=dtype, **fmt)
+            except moderngl.Error as e:
+                raise ContextError(f"could not allocate the {w}x{h} {target.format} target "
+                                   f"{slot!r} ({e})") from None
+            tex.filter = (moderngl.NEAREST, moderngl.NEAREST)
+            if target.is_depth:
+                tex.compare_func = ""   # read raw depth, not a comparison
+            self.textures[slot] = tex
+            self._specs[slot] = (target, (w, h))
+
+    def _free(self, slot: str) -> None:
+        tex = self.textures.pop(slot, None)
+        self._specs.pop(slot, None)
+        if tex is None:
+            return
+        for key in [k for k in self._fbos if slot in k[0] or slot == k[1]]:
+            self._fbos.pop(key).release()
+        tex.release()
+
+    def framebuffer(self, colors: tuple[str, ...], depth: str | None) -> moderngl.Framebuffer:
+        key = (colors, depth)
+        fbo = self._fbos.get(key)
+        if fbo is None:
+            fbo = self.ctx.framebuffer([self.textures[c] for c in colors],
+                                       self.textures[depth] if depth else None)
+            self._fbos[key] = fbo
+        return fbo
+
+    def fullscreen_vao(self, program: moderngl.Program) -> moderngl.VertexArray:
+        vao = self._fs_vaos.get(program.glo)
+        if vao is None:
+            vao = self.ctx.vertex_array(program, [])
+            self._fs_vaos[program.glo] = vao
+        return vao
+
+    @property
+    def target_bytes(self) -> int:
+        return sum(FORMATS[t.format][2] * w * h for t, (w, h) in self._specs.values())
+
+    # -- frame ----------------------------------------------------------------------------
+    def run(self, scene: Scene, settings: Settings, view: View) -> list[str]:
+        """Execute the stages the scene needs; returns their names in order."""
+        w, h = view.width, view.height
+        if w > self.max_size[0] or h > self.max_size[1]:
+            raise ContextError(f"viewport {w}x{h} exceeds this GPU's limit of "
+                               f"{self.max_size[0]}x{self.max_size[1]} (GL_MAX_TEXTURE_SIZE / "
+                               "GL_MAX_VIEWPORT_DIMS)")
+        self.gpu_scene.sync(scene)
+        active = [s for s in self.stages if s.needed(scene, settings)]
+        wanted: dict[str, Target] = {}
+        for stage in active:
+            wanted.update(stage.writes(settings))
+        self._allocate(wanted, (w, h))
+        self.size = (w, h)
+        io = FrameIO(self, scene, settings, view)
+        outer = self.ctx.fbo or self._outer   # the caller's framebuffer, bound again after
+        self.written = set()
+        for stage in active:
+            q = self.timers.query(stage.name)
+            with q:
+                stage.execute(io)
+            self.written.update(stage.writes(settings))
+        self.timers.end_frame()
+        outer.use()
+        return [s.name for s in active]
+
+    def release(self) -> None:
+        # moderngl re-binds the current framebuffer after creating one: never leave it ours.
+        if self.ctx.fbo in self._fbos.values():
+            self._outer.use()
+        for slot in list(self.textures):
+            self._free(slot)
+        for fbo in self._fbos.values():
+            fbo.release()
+        self._fbos.clear()
+        for vao in self._fs_vaos.values():
+            vao.release()
+        self._fs_vaos.clear()
+        self.gpu_scene.release()
+        self.programs.release()
+        self.timers.release()
+
+
+__all__ = ["Pipeline", "FrameIO", "View", "GpuTimers"]

@@ -1,0 +1,111 @@
+"""The public renderer: a context, the pipeline, and frames read back to numpy."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import moderngl
+import numpy as np
+
+from .context import create_headless
+from .errors import ContextError, SettingsError
+from .pipeline import Pipeline, View
+from .scene import Camera, Scene
+from .settings import Settings
+from .stages import default_stages
+
+
+@dataclass
+class Frame:
+    """One rendered frame. Arrays are H x W (x C), row 0 at the top."""
+    color: np.ndarray   # uint8 RGB, display-ready
+    hdr: np.ndarray     # float32 linear radiance before post effects
+    depth: np.ndarray   # float32 linear view depth, inf where nothing was hit
+    stats: dict[str, Any] = field(default_factory=dict)
+
+
+_NUMPY = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}
+
+
+def _read(tex: moderngl.Texture, channels: int) -> np.ndarray:
+    """A texture as an H x W x channels array, flipped so row 0 is the top."""
+    raw = np.frombuffer(tex.read(), dtype=_NUMPY[tex.dtype])
+    img = raw.reshape(tex.height, tex.width, tex.components)[::-1, :, :channels]
+    return np.ascontiguousarray(img)
+
+
+class Renderer:
+    """``with Renderer(width, height, settings=Settings(preset="balanced")) as r: r.render(scene)``
+
+    The context is headless EGL on device ``gpu`` unless a moderngl context is given (the
+    viewer passes its window's). Settings are the user's; a scene file's ``"settings"``
+    apply over the preset and under the user's explicit keys.
+    """
+
+    def __init__(self, width: int = 1280, height: int = 720, settings: Settings | None = None,
+                 gpu: int | None = None, ctx: moderngl.Context | None = None) -> None:
+        if settings is not None and not isinstance(settings, Settings):
+            raise SettingsError(f"settings: expected rawk.Settings, got {type(settings).__name__}")
+        self.settings = settings or Settings()
+        self._own_ctx = ctx is None
+        self.ctx = ctx or create_headless(gpu)
+        self.pipeline = Pipeline(self.ctx, default_stages())
+        self.resize(width, height)
+
+    def resize(self, width: int, height: int) -> None:
+        for name, v in (("width", width), ("height", height)):
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+                raise ContextError(f"{name}: expected a positive integer, got {v!r}")
+        self.width, self.height = int(width), int(height)
+
+    def effective_settings(self, scene: Scene) -> Settings:
+        return self.settings.layered(scene.settings or {})
+
+    def view(self, scene: Scene, camera: Camera | None = None) -> View:
+        camera = camera or scene.camera or scene.frame_camera()
+        return View(camera, camera.view_matrix(), camera.projection_matrix(self.width / self.height),
+                    self.width, self.height)
+
+    def draw(self, scene: Scene, camera: Camera | None = None) -> dict[str, Any]:
+        """Render into the pipeline's targets without reading back (the viewer's path).
+        GPU times in the stats are those of a frame a few frames old."""
+        t0 = time.perf_counter()
+        settings = self.effective_settings(scene)
+        view = self.view(scene, camera)
+        stages = self.pipeline.run(scene, settings, view)
+        return {"stages": stages, "cpu_ms": (time.perf_counter() - t0) * 1e3,
+                "gpu_ms": dict(self.pipeline.timers.last), "settings": settings.as_dict(),
+                "renderer": self.ctx.info["GL_RENDERER"], "lights": self.pipeline.gpu_scene.light_count,
+                "gpu_bytes": self.gpu_bytes}
+
+    @property
+    def gpu_bytes(self) -> int:
+        return self.pipeline.target_bytes + self.pipeline.gpu_scene.nbytes
+
+    def render(self, scene: Scene, camera: Camera | None = None) -> Frame:
+        """Render ``scene`` and read colour, HDR radiance and depth back to numpy."""
+        stats = self.draw(scene, camera)
+        tex = self.pipeline.textures
+        color = _read(tex["color"], 3)
+        hdr = _read(tex["hdr"], 3).astype(np.float32)
+        depth = _read(tex["depth"], 1)[:, :, 0].copy()
+        depth[~(depth > 0)] = np.inf
+        # The readback waited for the GPU, so this frame's timer results are ready now.
+        stats["gpu_ms"] = self.pipeline.timers.collect_now()
+        return Frame(color, hdr, depth, stats)
+
+    def close(self) -> None:
+        """Free every GL object (and the context, if this renderer made it)."""
+        if self.pipeline is not None:
+            self.pipeline.release()
+            self.pipeline = None
+        if self._own_ctx and self.ctx is not None:
+            self.ctx.release()
+        self.ctx = None
+
+    def __enter__(self) -> "Renderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,905 @@
+"""The scene model (camera, materials, lights, mesh instances) and the JSON scene loader.
+
+Every object here validates and normalises its fields on assignment and stamps
+``version`` from one global counter, so the renderer can tell what changed since the
+last frame by comparing integers.
+"""
+
+from __future__ import annotations
+
+import difflib
+import itertools
+import json
+import math
+import numbers
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+import trimesh
+from PIL import Image
+
+from rawk import meshes
+from rawk.errors import SceneError, SettingsError
+from rawk.settings import validate_overrides
+
+__all__ = [
+    "Camera",
+    "EllipsoidLight",
+    "FieldError",
+    "Light",
+    "Material",
+    "MeshInstance",
+    "PointLight",
+    "Scene",
+    "Versioned",
+    "euler_matrix",
+    "transform_matrix",
+]
+
+Vec3 = tuple[float, float, float]
+
+# One counter for every object: a later change always has a larger version.
+_stamps = itertools.count(1)
+
+# Scene files this large are certainly not hand-written scenes; refuse before parsing.
+_MAX_SCENE_FILE_BYTES = 64 * 2**20
+
+
+# --------------------------------------------------------------------------- validation
+
+
+class FieldError(SceneError):
+    """A SceneError about one field of one object; the loader maps it to a JSON path."""
+
+    def __init__(self, owner: str, field: str, what: str, suffix: str = ""):
+        self.owner, self.field, self.what, self.suffix = owner, field, what, suffix
+        super().__init__(f"{owner}.{field}{suffix}: {what}")
+
+
+class _Invalid(Exception):
+    """Raised by a field validator; its owner turns it into a FieldError."""
+
+    def __init__(self, what: str, suffix: str = "", field: str | None = None):
+        super().__init__(what)
+        self.what, self.suffix, self.field = what, suffix, field
+
+
+def _show(value: Any) -> str:
+    """The value as the user wrote it (JSON spelling where possible), shortened."""
+    try:
+        text = json.dumps(value)
+    except (TypeError, ValueError):
+        text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _suggest(name: str, options) -> str:
+    close = difflib.get_close_matches(str(name), list(options), n=1)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _number(lo: float | None = None, hi: float | None = None, *,
+            lo_open: bool = False, hi_open: bool = False) -> Callable[[Any], float]:
+    """A validator for one finite number in the given (open or closed) range."""
+    if lo is not None and hi is not None:
+        desc = f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    elif lo is not None:
+        desc = f"a finite number {'>' if lo_open else '>='} {lo:g}"
+    else:
+        desc = "a finite number"
+
+    def check(value: Any) -> float:
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+            raise _Invalid(f"expected {desc}, got {_show(value)}")
+        try:
+            x = float(value)
+        except OverflowError:
+            x = math.inf
+        if (not math.isfinite(x)
+                or (lo is not None and (x <= lo if lo_open else x < lo))
+                or (hi is not None and (x >= hi if hi_open else x > hi))):
+            raise _Invalid(f"expected {desc}, got {_show(value)}")
+        return x
+
+    check.desc = desc
+    return check
+
+
+_finite = _number()
+_non_negative = _number(0.0)
+_positive = _number(0.0, lo_open=True)
+
+
+def _vector(n: int, element: Callable[[Any], float] = _finite) -> Callable[[Any], tuple]:
+    """A validator for a list of n numbers, each checked by `element`."""
+
+    def check(value: Any) -> tuple[float, ...]:
+        if isinstance(value, np.ndarray):
+            value = value.tolist() if value.ndim == 1 else value
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            raise _Invalid(f"expected a list of {n} numbers ({element.desc} each), "
+                           f"got {_show(value)}")
+        out = []
+        for i, item in enumerate(value):
+            try:
+                out.append(element(item))
+            except _Invalid as e:
+                raise _Invalid(e.what, f"[{i}]") from None
+        return tuple(out)
+
+    return check
+
+
+def _boolean(value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise _Invalid(f"expected true or false, got {_show(value)}")
+    return bool(value)
+
+
+def _string(value: Any) -> str:
+    if not isinstance(value, str):
+        raise _Invalid(f"expected a string, got {_show(value)}")
+    return value
+
+
+def _choice(*options: str) -> Callable[[Any], str]:
+    def check(value: Any) -> str:
+        if value not in options:
+            listed = ", ".join(f"'{o}'" for o in options)
+            hint = _suggest(value, options) if isinstance(value, str) else ""
+            raise _Invalid(f"expected one of {listed}, got {_show(value)}{hint}")
+        return value
+
+    return check
+
+
+def _matrix4(value: Any) -> np.ndarray:
+    """A finite, invertible affine 4×4 matrix as a read-only float64 array."""
+    expected = "expected an invertible affine 4x4 matrix (4 rows of 4 numbers, last row 0,0,0,1)"
+    if isinstance(value, np.ndarray):
+        if value.shape != (4, 4) or value.dtype.kind not in "iuf":
+            raise _Invalid(f"{expected}, got an array of shape {value.shape} of {value.dtype}")
+        m = value.astype(np.float64)
+        bad = np.argwhere(~np.isfinite(m))
+        if len(bad):
+            i, j = bad[0]
+            raise _Invalid(f"expected a finite number, got {_show(float(m[i, j]))}", f"[{i}][{j}]")
+    else:
+        if not isinstance(value, (list, tuple)) or len(value) != 4:
+            raise _Invalid(f"{expected}, got {_show(value)}")
+        row_check = _vector(4)
+        rows = []
+        for i, row in enumerate(value):
+            try:
+                rows.append(row_check(row))
+            except _Invalid as e:
+                raise _Invalid(e.what, f"[{i}]{e.suffix}") from None
+        m = np.array(rows, dtype=np.float64)
+    if not np.allclose(m[3], (0.0, 0.0, 0.0, 1.0), rtol=0.0, atol=1e-9):
+        raise _Invalid(f"{expected}, got last row {_show(m[3].tolist())}", "[3]")
+    singular = np.linalg.svd(m[:3, :3], compute_uv=False)
+    if not singular[0] > 0.0 or singular[-1] / singular[0] < 1e-9:
+        raise _Invalid(f"{expected}, got a singular matrix (a zero or degenerate scale)")
+    m.setflags(write=False)
+    return m
+
+
+def _texture(value: Any) -> np.ndarray | None:
+    """None, or an H×W×4 uint8 RGBA array (sRGB-encoded, row 0 = top), read-only."""
+    if value is None:
+        return None
+    if isinstance(value, Image.Image):
+        value = np.asarray(value.convert("RGBA"))
+    if not isinstance(value, np.ndarray) or value.dtype != np.uint8:
+        raise _Invalid("expected None, a PIL image or a uint8 array (H×W, H×W×3 or H×W×4), "
+                       f"got {type(value).__name__}")
+    if value.ndim == 2:
+        value = value[:, :, None]
+    if value.ndim != 3 or value.shape[2] not in (1, 2, 3, 4) or 0 in value.shape:
+        raise _Invalid(f"expected a non-empty H×W×C uint8 image with 1 to 4 channels, "
+                       f"got shape {value.shape}")
+    if value.shape[2] == 4 and value.flags.c_contiguous and not value.flags.writeable:
+        return value  # already normalised: keep the identity so textures stay shared
+    channels = value.shape[2]
+    grey, alpha = channels in (1, 2), channels in (2, 4)
+    rgb = np.repeat(value[:, :, :1], 3, axis=2) if grey else value[:, :, :3]
+    a = value[:, :, -1:] if alpha else np.full(value.shape[:2] + (1,), 255, np.uint8)
+    out = np.ascontiguousarray(np.concatenate([rgb, a], axis=2))
+    out.setflags(write=False)
+    return out
+
+
+# --------------------------------------------------------------------------- base
+
+
+class Versioned:
+    """Validated fields, each assignment stamping ``version`` from a global counter.
+
+    Subclasses list their fields in ``_fields`` (name -> validator) and may check
+    relations between fields in ``_check``. Assigning anything else is an error, so a
+    misspelt field name cannot be silently ignored.
+    """
+
+    _fields: ClassVar[dict[str, Callable[[Any], Any]]] = {}
+    version: int
+
+    def __init__(self, **values: Any):
+        object.__setattr__(self, "version", 0)
+        self.update(**values)
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name.startswith("_"):
+            object.__setattr__(self, name, value)
+        else:
+            self.update(**{name: value})
+
+    def update(self, **values: Any) -> None:
+        """Set several fields at once (validated together, one version stamp)."""
+        owner = type(self).__name__
+        for name in values:
+            if name not in self._fields:
+                raise AttributeError(f"{owner} has no settable field '{name}'"
+                                     f"{_suggest(name, self._fields)}")
+        new = {}
+        field = ""
+        try:
+            for name, value in values.items():
+                field = name
+                new[name] = self._fields[name](value)
+            self._check({**{k: getattr(self, k) for k in self._fields if k not in new}, **new})
+        except _Invalid as e:
+            raise FieldError(owner, e.field or field, e.what, e.suffix) from None
+        for name, value in new.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "version", next(_stamps))
+
+    def _check(self, values: dict[str, Any]) -> None:
+        """Check relations between fields; raise _Invalid(..., field=name) if broken."""
+
+    def __repr__(self) -> str:
+        fields = ", ".join(f"{k}={getattr(self, k)!r}" for k in self._fields
+                           if not isinstance(getattr(self, k), np.ndarray))
+        return f"{type(self).__name__}({fields})"
+
+
+# --------------------------------------------------------------------------- transforms
+
+
+def euler_matrix(degrees_xyz=(0.0, 0.0, 0.0)) -> np.ndarray:
+    """Rotation by Euler degrees applied X then Y then Z: R = Rz @ Ry @ Rx (column vectors)."""
+    try:
+        rx, ry, rz = np.radians(_vector(3)(degrees_xyz))
+    except _Invalid as e:
+        raise FieldError("euler_matrix", "degrees_xyz", e.what, e.suffix) from None
+    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
+    x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return z @ y @ x
+
+
+def transform_matrix(translation=(0.0, 0.0, 0.0), rotation=(0.0, 0.0, 0.0),
+                     scale: float | Any = 1.0) -> np.ndarray:
+    """The 4×4 matrix T @ R @ S: scale, then rotate (Euler degrees, X then Y then Z), then move."""
+    try:
+        field = "translation"
+        t = _vector(3)(translation)
+        field = "rotation"
+        r = _vector(3)(rotation)
+        field = "scale"
+        s = (_finite(scale),) * 3 if isinstance(scale, numbers.Real) else _vector(3)(scale)
+        if 0.0 in s:
+            raise _Invalid(f"expected a non-zero scale, got {_show(scale)}")
+    except _Invalid as e:
+        raise FieldError("transform", field, e.what, e.suffix) from None
+    m = np.eye(4)
+    m[:3, :3] = euler_matrix(r) * np.asarray(s)  # R @ diag(s) scales the columns
+    m[:3, 3] = t
+    return m
+
+
+# --------------------------------------------------------------------------- camera
+
+
+class Camera(Versioned):
+    """A perspective camera: standard OpenGL look-at and perspective, fov_y vertical in degrees."""
+
+    _fields = {
+        "position": _vector(3),
+        "target": _vector(3),
+        "up": _vector(3),
+        "fov_y": _number(0.0, 180.0, lo_open=True, hi_open=True),
+        "near": _positive,
+        "far": _positive,
+    }
+    position: Vec3
+    target: Vec3
+    up: Vec3
+    fov_y: float
+    near: float
+    far: float
+
+    def __init__(self, position, target, up=(0.0, 1.0, 0.0), fov_y: float = 50.0,
+                 near: float = 0.05, far: float = 100.0):
+        super().__init__(position=position, target=target, up=up, fov_y=fov_y, near=near, far=far)
+
+    def _check(self, v: dict[str, Any]) -> None:
+        if not v["far"] > v["near"]:
+            raise _Invalid(f"expected a number > near ({v['near']:g}), got {v['far']:g}",
+                           field="far")
+        forward = np.subtract(v["target"], v["position"])
+        if not np.any(forward):
+            raise _Invalid(f"expected a point different from position, got {_show(v['target'])}",
+                           field="target")
+        up = np.asarray(v["up"])
+        if not np.any(up):
+            raise _Invalid("expected a non-zero direction, got [0, 0, 0]", field="up")
+        sine = np.linalg.norm(np.cross(forward, up)) / np.linalg.norm(forward) / np.linalg.norm(up)
+        if sine < 1e-6:
+            raise _Invalid(f"expected a direction not parallel to the view direction "
+                           f"(target - position), got {_show(v['up'])}", field="up")
+
+    def view_matrix(self) -> np.ndarray:
+        """World → view (OpenGL look-at; the camera looks down −z)."""
+        eye = np.asarray(self.position)
+        f = np.subtract(self.target, eye)
+        f /= np.linalg.norm(f)
+        s = np.cross(f, self.up)
+        s /= np.linalg.norm(s)
+        u = np.cross(s, f)
+        m = np.eye(4)
+        m[0, :3], m[1, :3], m[2, :3] = s, u, -f
+        m[:3, 3] = -m[:3, :3] @ eye
+        return m
+
+    def projection_matrix(self, aspect: float) -> np.ndarray:
+        """View → clip (OpenGL perspective, depth mapped to [−1, 1]); aspect = width/height."""
+        try:
+            aspect = _positive(aspect)
+        except _Invalid as e:
+            raise FieldError("Camera.projection_matrix", "aspect", e.what) from None
+        f = 1.0 / math.tan(math.radians(self.fov_y) / 2.0)
+        n, fa = self.near, self.far
+        return np.array([
+            [f / aspect, 0.0, 0.0, 0.0],
+            [0.0, f, 0.0, 0.0],
+            [0.0, 0.0, (fa + n) / (n - fa), 2.0 * fa * n / (n - fa)],
+            [0.0, 0.0, -1.0, 0.0],
+        ])
+
+
+# --------------------------------------------------------------------------- material
+
+
+def _specular(value: Any) -> float | Vec3:
+    if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        return _non_negative(value)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return _vector(3, _non_negative)(value)
+    raise _Invalid(f"expected a number >= 0 or a list of 3 numbers >= 0, got {_show(value)}")
+
+
+class Material(Versioned):
+    """Surface parameters of the shading model.
+
+    The effective albedo is ``albedo`` × ``texture`` (decoded sRGB → linear, sampled at the
+    geometry's texcoords, v = 0 at the image's bottom row) × the geometry's vertex colours.
+    ``texture`` is an H×W×4 uint8 RGBA array, sRGB-encoded, row 0 the top row (as files
+    store it), read-only and shared between materials loaded from the same file.
+    """
+
+    _fields = {
+        "albedo": _vector(3, _non_negative),
+        "specular": _specular,
+        "specular_power": _non_negative,
+        "kind": _choice("opaque", "skin", "transparent"),
+        "opacity": _number(0.0, 1.0),
+        "texture": _texture,
+        "name": _string,
+    }
+    albedo: Vec3
+    specular: float | Vec3
+    specular_power: float
+    kind: str
+    opacity: float
+    texture: np.ndarray | None
+    name: str
+
+    def __init__(self, albedo=(0.5, 0.5, 0.5), specular: float | Any = 0.0,
+                 specular_power: float = 16.0, kind: str = "opaque", opacity: float = 1.0,
+                 texture: Any = None, name: str = ""):
+        super().__init__(albedo=albedo, specular=specular, specular_power=specular_power,
+                         kind=kind, opacity=opacity, texture=texture, name=name)
+
+    @property
+    def specular_rgb(self) -> Vec3:
+        """Specular colour as RGB (a scalar specular is grey)."""
+        s = self.specular
+        return (s, s, s) if isinstance(s, float) else s
+
+
+# --------------------------------------------------------------------------- lights
+
+
+class Light(Versioned):
+    """Base of the light types: an ellipsoidal volume with ``radii`` around ``position``."""
+
+    position: Vec3
+    color: Vec3
+    intensity: float
+    shadows: bool
+    radii: Vec3
+
+    def rotation_matrix(self) -> np.ndarray:
+        """3×3 rotation of the light's ellipsoid (its local axes in world space)."""
+        raise NotImplementedError
+
+
+_LIGHT_FIELDS = {
+    "position": _vector(3),
+    "color": _vector(3, _non_negative),
+    "intensity": _non_negative,
+    "shadows": _boolean,
+}
+
+
+class PointLight(Light):
+    """A spherical light volume of ``radius``: attenuation reaches zero at the sphere."""
+
+    _fields = {**_LIGHT_FIELDS, "radius": _positive}
+    radius: float
+
+    def __init__(self, position, color=(1.0, 1.0, 1.0), intensity: float = 1.0,
+                 radius: float = 1.0, shadows: bool = False):
+        super().__init__(position=position, color=color, intensity=intensity, radius=radius,
+                         shadows=shadows)
+
+    @property
+    def radii(self) -> Vec3:
+        return (self.radius,) * 3
+
+    def rotation_matrix(self) -> np.ndarray:
+        return np.eye(3)
+
+
+class EllipsoidLight(Light):
+    """An ellipsoidal light volume: ``radii`` along its local axes, turned by Euler ``rotation``."""
+
+    _fields = {**_LIGHT_FIELDS, "radii": _vector(3, _positive), "rotation": _vector(3)}
+    radii: Vec3
+    rotation: Vec3
+
+    def __init__(self, position, radii=(1.0, 1.0, 1.0), rotation=(0.0, 0.0, 0.0),
+                 color=(1.0, 1.0, 1.0), intensity: float = 1.0, shadows: bool = False):
+        super().__init__(position=position, radii=radii, rotation=rotation, color=color,
+                         intensity=intensity, shadows=shadows)
+
+    def rotation_matrix(self) -> np.ndarray:
+        return euler_matrix(self.rotation)
+
+
+# --------------------------------------------------------------------------- mesh instance
+
+
+def _material_or_none(value: Any) -> Material | None:
+    if value is not None and not isinstance(value, Material):
+        raise _Invalid(f"expected a Material or None, got {type(value).__name__}")
+    return value
+
+
+class MeshInstance(Versioned):
+    """Parts of one mesh placed in the scene.
+
+    A part's world matrix is ``transform @ part.transform``. ``material`` overrides every
+    part's own material; None keeps them.
+    """
+
+    _fields = {
+        "transform": _matrix4,
+        "material": _material_or_none,
+        "dynamic": _boolean,
+        "name": _string,
+    }
+    transform: np.ndarray
+    material: Material | None
+    dynamic: bool
+    name: str
+
+    def __init__(self, parts, transform=None, material: Material | None = None,
+                 dynamic: bool = False, name: str = "mesh"):
+        parts = tuple(parts)
+        if not parts or not all(isinstance(p, meshes.Part) for p in parts):
+            raise SceneError(f"mesh '{name}': expected a non-empty list of Part, got {parts!r:.80}")
+        object.__setattr__(self, "_parts", parts)
+        super().__init__(transform=np.eye(4) if transform is None else transform,
+                         material=material, dynamic=dynamic, name=name)
+
+    @property
+    def parts(self) -> tuple[meshes.Part, ...]:
+        return self._parts
+
+    def part_materials(self) -> list[Material]:
+        """The material each part is drawn with."""
+        return [p.material if self.material is None else self.material for p in self._parts]
+
+    def bounds(self) -> np.ndarray:
+        """World-space (2, 3) min/max of the parts' transformed bounding boxes."""
+        corners = []
+        for part in self._parts:
+            lo, hi = part.geometry.bounds
+            box = np.array([[x, y, z, 1.0] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                            for z in (lo[2], hi[2])])
+            corners.append(box @ (self.transform @ part.transform).T)
+        pts = np.concatenate(corners)[:, :3]
+        return np.array([pts.min(axis=0), pts.max(axis=0)])
+
+
+# --------------------------------------------------------------------------- scene
+
+
+def _camera_or_none(value: Any) -> Camera | None:
+    if value is not None and not isinstance(value, Camera):
+        raise _Invalid(f"expected a Camera or None (auto-frame), got {type(value).__name__}")
+    return value
+
+
+def _settings_field(value: Any) -> dict[str, Any]:
+    """Dotted-key overrides, checked (and flattened, parsed) by rawk.settings."""
+    return validate_overrides({} if value is None else value, "Scene.settings")
+
+
+class Scene(Versioned):
+    """Meshes, lights, a camera and the scene-wide colours and setting overrides.
+
+    ``version`` changes when a scene field is assigned; ``structure_version`` when a mesh
+    or light is added or removed. Objects in the scene carry their own versions.
+    """
+
+    _fields = {
+        "camera": _camera_or_none,
+        "ambient": _vector(3, _non_negative),
+        "background": _vector(3, _non_negative),
+        "settings": _settings_field,
+    }
+    camera: Camera | None
+    ambient: Vec3
+    background: Vec3
+    settings: dict[str, Any]
+    structure_version: int
+
+    def __init__(self, camera: Camera | None = None, ambient=(0.0, 0.0, 0.0),
+                 background=(0.0, 0.0, 0.0), settings: Mapping[str, Any] | None = None):
+        object.__setattr__(self, "_meshes", [])
+        object.__setattr__(self, "_lights", [])
+        object.__setattr__(self, "structure_version", next(_stamps))
+        super().__init__(camera=camera, ambient=ambient, background=background, settings=settings)
+
+    @property
+    def meshes(self) -> tuple[MeshInstance, ...]:
+        return tuple(self._meshes)
+
+    @property
+    def lights(self) -> tuple[Light, ...]:
+        return tuple(self._lights)
+
+    def add_mesh(self, mesh_or_path, material: Material | None = None, transform=None,
+                 dynamic: bool = False, name: str | None = None) -> MeshInstance:
+        """Add a Geometry, trimesh Trimesh/Scene, mesh file path (relative to the cwd) or Parts."""
+        if isinstance(mesh_or_path, meshes.Geometry):
+            parts = [meshes.Part(mesh_or_path, Material(name="default"), np.eye(4))]
+            default_name = mesh_or_path.name
+        elif isinstance(mesh_or_path, (trimesh.Trimesh, trimesh.Scene)):
+            parts = meshes.parts_from_trimesh(mesh_or_path)
+            default_name = "mesh"
+        elif isinstance(mesh_or_path, (str, Path)):
+            parts = meshes.load_mesh_file(mesh_or_path)
+            default_name = Path(mesh_or_path).stem
+        elif isinstance(mesh_or_path, (list, tuple)):
+            parts, default_name = list(mesh_or_path), "mesh"
+        else:
+            raise SceneError("add_mesh: expected a Geometry, trimesh.Trimesh, trimesh.Scene, "
+                             f"file path or list of Part, got {type(mesh_or_path).__name__}")
+        instance = MeshInstance(parts, transform=transform, material=material, dynamic=dynamic,
+                                name=default_name if name is None else name)
+        self._append(self._meshes, instance)
+        return instance
+
+    def add_light(self, light: Light) -> Light:
+        if not isinstance(light, Light):
+            raise SceneError(f"add_light: expected a PointLight or EllipsoidLight, "
+                             f"got {type(light).__name__}")
+        self._append(self._lights, light)
+        return light
+
+    def _append(self, items: list, obj: Any) -> None:
+        items.append(obj)
+        object.__setattr__(self, "structure_version", next(_stamps))
+
+    def remove(self, obj: MeshInstance | Light) -> None:
+        """Take a mesh instance or light out of the scene."""
+        for items in (self._meshes, self._lights):
+            for i, item in enumerate(items):
+                if item is obj:
+                    del items[i]
+                    object.__setattr__(self, "structure_version", next(_stamps))
+                    return
+        raise SceneError(f"remove: {type(obj).__name__} {getattr(obj, 'name', '')!r} is not in "
+                         "this scene")
+
+    def bounds(self) -> np.ndarray | None:
+        """World-space (2, 3) min/max over all meshes (conservative), or None without meshes."""
+        if not self._meshes:
+            return None
+        boxes = np.array([m.bounds() for m in self._meshes])
+        return np.array([boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)])
+
+    def frame_camera(self) -> Camera:
+        """A camera (fov 50°) that sees all meshes, looking from the front (+z) and above."""
+        bounds = self.bounds()
+        if bounds is None:
+            return Camera(position=(0.0, 2.0, 6.0), target=(0.0, 1.0, 0.0))
+        centre = bounds.mean(axis=0)
+        radius = max(float(np.linalg.norm(bounds[1] - bounds[0])) / 2.0, 1e-6)
+        fov = 50.0
+        # Fit the bounding sphere in the vertical field of view, with a margin.
+        distance = 1.1 * radius / math.sin(math.radians(fov) / 2.0)
+        direction = np.array([0.0, 0.5, 1.0]) / math.sqrt(1.25)
+        return Camera(position=centre + distance * direction, target=centre, fov_y=fov,
+                      near=max(distance - radius, 0.0) * 0.5 + distance * 1e-3,
+                      far=(distance + radius) * 2.0)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Scene:
+        """Load a JSON scene file; mesh and texture paths are relative to the file."""
+        path = Path(path)
+        src = str(path)
+        try:
+            size = path.stat().st_size
+            if size > _MAX_SCENE_FILE_BYTES:
+                raise SceneError(f"{src}: scene file is {size / 2**20:.0f} MiB, expected at most "
+                                 f"{_MAX_SCENE_FILE_BYTES // 2**20} MiB")
+            raw = path.read_bytes()
+        except FileNotFoundError:
+            raise SceneError(f"{src}: no such scene file") from None
+        except OSError as e:
+            raise SceneError(f"{src}: cannot read scene file ({e.strerror or e})") from None
+        try:
+            text = raw.decode("utf-8-sig")
+        except UnicodeDecodeError as e:
+            raise SceneError(f"{src}: expected UTF-8 JSON text, found an invalid byte at "
+                             f"offset {e.start}") from None
+        try:
+            data = json.loads(text, object_pairs_hook=_JsonObject.from_pairs)
+        except json.JSONDecodeError as e:
+            raise SceneError(f"{src}: line {e.lineno} column {e.colno}: invalid JSON: {e.msg}") \
+                from None
+        except RecursionError:
+            raise SceneError(f"{src}: invalid JSON: nested too deeply") from None
+        return cls.from_dict(data, base_dir=path.parent, source=src)
+
+    @classmethod
+    def from_dict(cls, data: Any, base_dir: str | Path = ".", source: str = "<dict>") -> Scene:
+        """Build a scene from parsed scene-file JSON (see DESIGN.md, "Scene file")."""
+        return _Loader(Path(base_dir), source).scene(data)
+
+
+# --------------------------------------------------------------------------- scene file
+
+
+class _JsonObject(dict):
+    """A parsed JSON object that remembers keys it saw twice (json keeps the last one)."""
+
+    duplicates: tuple[str, ...] = ()
+
+    @classmethod
+    def from_pairs(cls, pairs: list[tuple[str, Any]]) -> _JsonObject:
+        obj = cls(pairs)
+        if len(obj) != len(pairs):
+            seen: set[str] = set()
+            obj.duplicates = tuple(k for k, _ in pairs if k in seen or seen.add(k))
+        return obj
+
+
+class _SceneSettingsError(SceneError, SettingsError):
+    """A scene file's "settings" is invalid: both a scene and a settings error."""
+
+
+def _key_path(path: str, key: str) -> str:
+    return f"{path}.{key}" if key.isidentifier() else f"{path}[{json.dumps(key)}]"
+
+
+_TOP_KEYS = ("rawk_scene", "camera", "ambient", "background", "materials", "meshes", "lights",
+             "settings")
+_CAMERA_KEYS = ("position", "target", "up", "fov_y", "near", "far")
+_MATERIAL_KEYS = ("albedo", "specular", "specular_power", "kind", "opacity", "texture")
+_MESH_KEYS = ("material", "transform", "dynamic", "name")
+_LIGHT_KEYS = {
+    "point": ("type", "position", "color", "intensity", "radius", "shadows"),
+    "ellipsoid": ("type", "position", "radii", "rotation", "color", "intensity", "shadows"),
+}
+
+
+class _Loader:
+    """Turns scene-file JSON into a Scene; every error names source, JSON path and expectation."""
+
+    def __init__(self, base_dir: Path, source: str):
+        self.base_dir, self.source = base_dir, source
+
+    def fail(self, path: str, what: str):
+        raise SceneError(f"{self.source}: {path}: {what}")
+
+    def object(self, value: Any, path: str, required: tuple[str, ...] = (),
+               optional: tuple[str, ...] = ()) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            self.fail(path, f"expected an object, got {_show(value)}")
+        allowed = required + optional
+        for key in value:
+            if key not in allowed:
+                listed = ", ".join(f"'{k}'" for k in allowed)
+                self.fail(_key_path(path, key),
+                          f"unknown key{_suggest(key, allowed)}; expected one of {listed}")
+        for key in required:
+            if key not in value:
+                self.fail(path, f"missing required key '{key}'")
+        return value
+
+    def build(self, make: Callable[..., Any], path: str, **kwargs: Any) -> Any:
+        """Call a constructor, mapping its FieldErrors to JSON paths under `path`."""
+        try:
+            return make(**kwargs)
+        except FieldError as e:
+            self.fail(f"{path}.{e.field}{e.suffix}", e.what)
+
+    def check(self, validator: Callable[[Any], Any], value: Any, path: str) -> Any:
+        try:
+            return validator(value)
+        except _Invalid as e:
+            self.fail(path + e.suffix, e.what)
+
+    def scan(self, data: Any) -> None:
+        """Reject NaN/Infinity and duplicate keys anywhere (iterative: JSON may nest deeply)."""
+        stack = [(data, "$")]
+        while stack:
+            value, path = stack.pop()
+            if isinstance(value, float) and not math.isfinite(value):
+                self.fail(path, f"expected a finite number, got {_show(value)}")
+            elif isinstance(value, dict):
+                for key in getattr(value, "duplicates", ()):
+                    self.fail(_key_path(path, key), "duplicate key; expected each key once")
+                stack.extend((v, _key_path(path, k)) for k, v in value.items())
+            elif isinstance(value, list):
+                stack.extend((v, f"{path}[{i}]") for i, v in enumerate(value))
+
+    def sequence(self, value: Any, path: str) -> list:
+        if not isinstance(value, list):
+            self.fail(path, f"expected a list, got {_show(value)}")
+        return value
+
+    def scene(self, data: Any) -> Scene:
+        self.scan(data)
+        top = self.object(data, "$", required=("rawk_scene",), optional=_TOP_KEYS[1:])
+        version = top["rawk_scene"]
+        if type(version) is not int or version != 1:
+            self.fail("$.rawk_scene",
+                      f"expected 1 (the scene format version), got {_show(version)}")
+
+        camera = None
+        if "camera" in top:
+            fields = self.object(top["camera"], "$.camera", required=("position", "target"),
+                                 optional=_CAMERA_KEYS[2:])
+            camera = self.build(Camera, "$.camera", **fields)
+        colours = {k: self.check(_vector(3, _non_negative), top[k], f"$.{k}")
+                   for k in ("ambient", "background") if k in top}
+        settings = {}
+        if "settings" in top:
+            try:
+                settings = validate_overrides(top["settings"], f"{self.source}: $.settings")
+            except SettingsError as e:
+                raise _SceneSettingsError(str(e)) from e
+
+        raw_materials = top.get("materials", {})
+        if not isinstance(raw_materials, dict):
+            self.fail("$.materials", f"expected an object of named materials, got "
+                                     f"{_show(raw_materials)}")
+        materials = {name: self.material(spec, _key_path("$.materials", name), name)
+                     for name, spec in raw_materials.items()}
+        instances = [self.mesh(spec, f"$.meshes[{i}]", materials)
+                     for i, spec in enumerate(self.sequence(top.get("meshes", []), "$.meshes"))]
+        lights = [self.light(spec, f"$.lights[{i}]")
+                  for i, spec in enumerate(self.sequence(top.get("lights", []), "$.lights"))]
+
+        scene = Scene(camera=camera, settings=settings, **colours)
+        for instance in instances:
+            scene._append(scene._meshes, instance)
+        for light in lights:
+            scene._append(scene._lights, light)
+        return scene
+
+    def material(self, spec: Any, path: str, name: str) -> Material:
+        fields = dict(self.object(spec, path, optional=_MATERIAL_KEYS))
+        if "texture" in fields:
+            fields["texture"] = self.image(fields["texture"], f"{path}.texture")
+        return self.build(Material, path, name=name, **fields)
+
+    def image(self, value: Any, path: str) -> np.ndarray:
+        rel = self.check(_string, value, path)
+        file = self.base_dir / rel
+        try:
+            with Image.open(file) as img:
+                return np.asarray(img.convert("RGBA"))
+        except FileNotFoundError:
+            self.fail(path, f"expected an image file, found no file '{rel}' (looked for {file})")
+        except Exception as e:  # Pillow raises many types for unreadable or hostile images
+            self.fail(path, f"expected a readable image file, '{rel}' failed: {e}")
+
+    def mesh(self, spec: Any, path: str, materials: dict[str, Material]) -> MeshInstance:
+        if not isinstance(spec, dict):
+            self.fail(path, f"expected an object, got {_show(spec)}")
+        if ("primitive" in spec) == ("path" in spec):
+            self.fail(path, "expected exactly one of 'primitive' or 'path'")
+        if "primitive" in spec:
+            kind = self.check(_choice(*meshes.PRIMITIVES), spec["primitive"], f"{path}.primitive")
+            params = meshes.PRIMITIVES[kind]
+            for key in spec:
+                owners = [k for k, ps in meshes.PRIMITIVES.items() if key in ps and k != kind]
+                if key not in params and owners:
+                    self.fail(_key_path(path, key), f"unknown key for a {kind} ('{key}' is a "
+                              f"parameter of {' and '.join(owners)}); expected one of "
+                              f"{', '.join(repr(k) for k in params)}")
+            self.object(spec, path, optional=("primitive",) + params + _MESH_KEYS)
+            geometry = self.build(meshes.primitive, path, kind=kind,
+                                  **{k: spec[k] for k in params if k in spec})
+            parts = [meshes.Part(geometry, Material(name="default"), np.eye(4))]
+            default_name = kind
+        else:
+            self.object(spec, path, optional=("path",) + _MESH_KEYS)
+            rel = self.check(_string, spec["path"], f"{path}.path")
+            try:
+                parts = meshes.load_mesh_file(self.base_dir / rel)
+            except SceneError as e:
+                self.fail(f"{path}.path", str(e))
+            default_name = Path(rel).stem
+
+        material = None
+        if "material" in spec:
+            ref, mpath = spec["material"], f"{path}.material"
+            if isinstance(ref, str):
+                if ref not in materials:
+                    listed = ", ".join(f"'{k}'" for k in materials) or "none defined"
+                    self.fail(mpath, f"expected the name of a material in $.materials ({listed}), "
+                                     f"got {_show(ref)}{_suggest(ref, materials)}")
+                material = materials[ref]
+            elif isinstance(ref, dict):
+                material = self.material(ref, mpath, name="")
+            else:
+                self.fail(mpath, f"expected a material name or a material object, got {_show(ref)}")
+
+        transform = np.eye(4)
+        if "transform" in spec:
+            transform = self.transform(spec["transform"], f"{path}.transform")
+        return self.build(MeshInstance, path, parts=parts, transform=transform, material=material,
+                          dynamic=spec.get("dynamic", False),
+                          name=spec.get("name", default_name))
+
+    def transform(self, spec: Any, path: str) -> np.ndarray:
+        parts = ("translation", "rotation", "scale")
+        fields = self.object(spec, path, optional=parts + ("matrix",))
+        if "matrix" not in fields:
+            return self.build(transform_matrix, path, **fields)
+        if len(fields) > 1:
+            self.fail(path, "expected either 'matrix' or 'translation'/'rotation'/'scale', "
+                            f"got both ({', '.join(sorted(fields))})")
+        return self.check(_matrix4, fields["matrix"], f"{path}.matrix")
+
+    def light(self, spec: Any, path: str) -> Light:
+        if not isinstance(spec, dict):
+            self.fail(path, f"expected an object, got {_show(spec)}")
+        if "type" not in spec:
+            self.fail(path, "missing required key 'type' (expected 'point' or 'ellipsoid')")
+        kind = self.check(_choice(*_LIGHT_KEYS), spec["type"], f"{path}.type")
+        fields = dict(self.object(spec, path, required=("type", "position"),
+                                  optional=_LIGHT_KEYS[kind][2:]))
+        del fields["type"]
+        return self.build(PointLight if kind == "point" else EllipsoidLight, path, **fields)

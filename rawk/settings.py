@@ -1,0 +1,247 @@
+"""Every speed/accuracy knob of rawk, in one place.
+
+One frozen dataclass per concern; each field's metadata holds its documentation, its valid
+values and its value in each preset. The CLI's ``--set``, the scene file's ``"settings"``
+object and the README's settings table are all generated from this metadata, so a knob is
+written exactly once.
+
+A field left as ``None`` takes its value from the preset; ``Settings.explicit`` remembers
+which keys the user set, so a scene file's settings can sit between the preset and the
+user's own choices (see :meth:`Settings.layered`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Iterator, Mapping
+
+from .errors import SettingsError
+
+PRESETS = ("fast", "balanced", "reference")
+
+
+def option(doc: str, *, presets: Any, choices: tuple | None = None,
+           lo: float | None = None, hi: float | None = None, type: type = str) -> Any:
+    """A setting: ``presets`` is one value for every preset or a dict preset -> value."""
+    if not isinstance(presets, dict):
+        presets = {p: presets for p in PRESETS}
+    return field(default=None, metadata=dict(doc=doc, presets=presets, choices=choices,
+                                             lo=lo, hi=hi, type=type))
+
+
+def _describe(meta: Mapping) -> str:
+    if meta["choices"] is not None:
+        return " | ".join(str(c) for c in meta["choices"])
+    kind = "integer" if meta["type"] is int else "number"
+    return f"{kind} in [{meta['lo']:g}, {meta['hi']:g}]"
+
+
+def _coerce(key: str, meta: Mapping, value: Any) -> Any:
+    """Parse (strings from the CLI) and validate one value; raise with the valid range."""
+    kind = meta["type"]
+    try:
+        if isinstance(value, str) and kind is not str:
+            value = kind(float(value)) if kind is int and float(value).is_integer() else kind(value)
+        if isinstance(value, bool) or (kind is str) != isinstance(value, str):
+            raise TypeError
+        if kind is int:
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            if not isinstance(value, int):
+                raise TypeError
+        elif kind is float:
+            value = float(value)
+            if not math.isfinite(value):
+                raise ValueError
+    except (TypeError, ValueError):
+        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {value!r}") from None
+    if meta["choices"] is not None and value not in meta["choices"]:
+        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {value!r}")
+    if meta["lo"] is not None and not (meta["lo"] <= value <= meta["hi"]):
+        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {value!r}")
+    return value
+
+
+class _Group:
+    """Preset filling and validation shared by every settings dataclass."""
+
+    def _resolve(self, preset: str) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is None:
+                value = f.metadata["presets"][preset]
+            else:
+                value = _coerce(f.name, f.metadata, value)
+            object.__setattr__(self, f.name, value)
+
+
+@dataclass(frozen=True)
+class LightingSettings(_Group):
+    """Light pre-pass accumulation (Engel 2008/2009)."""
+    specular: str = option(
+        "Specular in the light buffer: `luminance` keeps one channel and rebuilds its colour "
+        "from the diffuse chromaticity (RawK); `rgb` accumulates RGB specular in a second "
+        "target (the exact model).", presets={"fast": "luminance", "balanced": "luminance",
+                                              "reference": "rgb"}, choices=("luminance", "rgb"))
+    light_buffer: str = option(
+        "Light-buffer format. `rgba8` clamps to [0,1] and rounds every blend; `rgba16f` "
+        "stalls once a pixel's sum exceeds ~2048x a light's contribution; `rgba32f` is exact "
+        "to fp32.", presets={"fast": "rgba16f", "balanced": "rgba16f", "reference": "rgba32f"},
+        choices=("rgba8", "rgba16f", "rgba32f"))
+    light_bounds: str = option(
+        "How a light is rasterised: `gs` is the screen box of its ellipsoid built in a geometry "
+        "shader (full screen when the camera is inside); `fullscreen` shades every pixel for "
+        "every light (the unbounded comparison).", presets="gs", choices=("gs", "fullscreen"))
+
+
+@dataclass(frozen=True)
+class DisplaySettings(_Group):
+    """HDR to display: exposure, tone map, sRGB."""
+    tonemap: str = option(
+        "Tone map applied to `frame.color` (never to `frame.hdr`): `linear` clamps, `reinhard` "
+        "is x/(1+x), `aces` is Narkowicz's fit of the ACES filmic curve.", presets="aces",
+        choices=("linear", "reinhard", "aces"))
+    exposure: float = option("Linear scale applied before the tone map.", presets=1.0,
+                             lo=1e-6, hi=1e6, type=float)
+
+
+_GROUPS = {"lighting": LightingSettings, "display": DisplaySettings}
+# Dotted user-facing key -> (group attribute, field name). Lighting and display knobs are
+# top-level keys (`specular`, `tonemap`), as the design contract names them.
+_KEYS: dict[str, tuple[str, str]] = {}
+for _group, _cls in _GROUPS.items():
+    for _f in fields(_cls):
+        _KEYS[_f.name] = (_group, _f.name)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """All settings of a render. ``Settings(preset="fast", specular="rgb")``.
+
+    Keyword arguments are the dotted keys with dots as-is where Python allows (pass others
+    through :meth:`from_dict`). Unknown keys and out-of-range values raise SettingsError.
+    """
+    preset: str = "balanced"
+    lighting: LightingSettings = field(default_factory=LightingSettings)
+    display: DisplaySettings = field(default_factory=DisplaySettings)
+    explicit: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    def __init__(self, preset: str | None = None, **overrides: Any) -> None:
+        values = dict(overrides) if preset is None else {"preset": preset, **overrides}
+        explicit = validate_overrides(values, "Settings")
+        preset = explicit.get("preset", "balanced")
+        groups = {name: cls() for name, cls in _GROUPS.items()}
+        for key, value in explicit.items():
+            if key != "preset":
+                group, name = _KEYS[key]
+                object.__setattr__(groups[group], name, value)
+        for g in groups.values():
+            g._resolve(preset)
+        object.__setattr__(self, "preset", preset)
+        for name, g in groups.items():
+            object.__setattr__(self, name, g)
+        object.__setattr__(self, "explicit", dict(explicit))
+
+    @classmethod
+    def from_dict(cls, mapping: Mapping[str, Any]) -> "Settings":
+        return cls(**dict(mapping))
+
+    def replace(self, overrides: Mapping[str, Any]) -> "Settings":
+        """A copy with more explicit settings (a new ``preset`` re-bases every other key)."""
+        return Settings(**{**self.explicit, **dict(overrides)})
+
+    def layered(self, scene_settings: Mapping[str, Any]) -> "Settings":
+        """Scene-file settings over the preset, under the user's explicit choices."""
+        if not scene_settings:
+            return self
+        return Settings(**{**dict(scene_settings), **self.explicit})
+
+    def get(self, key: str) -> Any:
+        if key == "preset":
+            return self.preset
+        if key not in _KEYS:
+            raise SettingsError(_unknown(key, "Settings"))
+        group, name = _KEYS[key]
+        return getattr(getattr(self, group), name)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every resolved setting, by dotted key."""
+        return {key: self.get(key) for key, _ in options()}
+
+    # Shorthands used by the stages.
+    def __getattr__(self, name: str) -> Any:
+        if name in _KEYS:
+            return self.get(name)
+        raise AttributeError(name)
+
+
+def options() -> Iterator[tuple[str, Mapping]]:
+    """(dotted key, metadata) of every setting: the single source for CLI, docs and viewer."""
+    yield "preset", dict(doc="Sets every other key at once.", choices=PRESETS, type=str,
+                         presets={p: p for p in PRESETS}, lo=None, hi=None)
+    for key, (group, name) in _KEYS.items():
+        yield key, next(f.metadata for f in fields(_GROUPS[group]) if f.name == name)
+
+
+def _unknown(key: str, where: str) -> str:
+    known = [k for k, _ in options()]
+    near = difflib.get_close_matches(key, known, n=1)
+    hint = f"; did you mean {near[0]!r}?" if near else f"; known settings: {', '.join(known)}"
+    return f"{where}: unknown setting {key!r}{hint}"
+
+
+def validate_overrides(mapping: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """Check a dotted-key mapping (scene file, CLI, API); return it with parsed values.
+
+    Nested objects (``{"shadow": {"resolution": 512}}``) are flattened to dotted keys.
+    """
+    if not isinstance(mapping, Mapping):
+        raise SettingsError(f"{where}: expected an object of settings, got {type(mapping).__name__}")
+    flat: dict[str, Any] = {}
+    for key, value in mapping.items():
+        if isinstance(value, Mapping):
+            for sub, v in validate_overrides(value, where).items():
+                flat[f"{key}.{sub}"] = v
+        else:
+            flat[str(key)] = value
+    meta = dict(options())
+    out = {}
+    for key, value in flat.items():
+        if key not in meta:
+            raise SettingsError(_unknown(key, where))
+        try:
+            out[key] = _coerce(key, meta[key], value)
+        except SettingsError as e:
+            raise SettingsError(f"{where}: {e}") from None
+    return out
+
+
+def parse_assignments(pairs: list[str]) -> dict[str, Any]:
+    """``["shadow.bits=32", ...]`` from the command line -> validated overrides."""
+    out = {}
+    for pair in pairs:
+        key, eq, value = pair.partition("=")
+        if not eq:
+            raise SettingsError(f"--set {pair!r}: expected key=value")
+        out[key.strip()] = value.strip()
+    return validate_overrides(out, "--set")
+
+
+def settings_table() -> str:
+    """The README's settings table (Markdown), generated from the metadata."""
+    rows = ["| key | values | fast | balanced | reference | what it does |",
+            "|---|---|---|---|---|---|"]
+    for key, meta in options():
+        if key == "preset":
+            continue
+        p = meta["presets"]
+        rows.append(f"| `{key}` | {_describe(meta).replace(' | ', ', ')} | {p['fast']} | {p['balanced']} | "
+                    f"{p['reference']} | {meta['doc']} |")
+    return "\n".join(rows)
+
+
+__all__ = ["Settings", "SettingsError", "options", "validate_overrides", "parse_assignments",
+           "settings_table", "PRESETS"]
+del dataclasses

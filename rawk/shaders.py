@@ -1,0 +1,121 @@
+"""GLSL loader: ``#include`` once, a generated ``#define`` block, ``#line`` for errors.
+
+Shaders live as files under ``glsl/`` (shipped in the wheel as the ``rawk.glsl`` package).
+A source is assembled as ``#version 330 core``, the defines, then the file with each
+``#include "x.glsl"`` replaced by that file (once per program). Every chunk starts with
+``#line 1 <n>`` where n indexes the list of files, so a driver message like ``3:12(5)``
+maps back to ``glsl/include/lighting.glsl`` line 12.
+"""
+from __future__ import annotations
+
+import re
+from enum import Enum
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+from typing import Mapping
+
+import moderngl
+
+from .errors import ContextError
+
+_INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.M)
+# Mesa: "0:12(5): error: ..."; NVIDIA: "0(12) : error C1008: ..."
+_LOG_LINE = re.compile(r"^\s*(\d+)[:(](\d+)")
+
+
+def _root():
+    try:
+        return resources.files("rawk.glsl")
+    except ModuleNotFoundError:  # running from a source checkout without install
+        return Path(__file__).resolve().parent.parent / "glsl"
+
+
+@lru_cache(maxsize=None)
+def read(name: str) -> str:
+    path = _root().joinpath(name)
+    try:
+        return path.read_text()
+    except FileNotFoundError:
+        raise ContextError(f"shader file glsl/{name} is missing from the installation") from None
+
+
+def _define_value(value) -> str:
+    if isinstance(value, bool):
+        return "1" if value else "0"
+    if isinstance(value, Enum):
+        return str(value.value)
+    return str(value)
+
+
+def assemble(name: str, defines: Mapping[str, object]) -> tuple[str, list[str]]:
+    """Source text of ``glsl/<name>`` and the list of files its ``#line`` numbers index."""
+    files: list[str] = []
+    out = ["#version 330 core"]
+    out += [f"#define {k} {_define_value(v)}" for k, v in sorted(defines.items())]
+
+    def emit(fname: str) -> None:
+        index = len(files)
+        files.append(fname)
+        out.append(f"#line 1 {index}")
+        for lineno, line in enumerate(read(fname).splitlines(), start=1):
+            m = _INCLUDE.match(line)
+            if m:
+                inc = "include/" + m.group(1) if not m.group(1).startswith("include/") else m.group(1)
+                if inc not in files:
+                    emit(inc)
+                out.append(f"#line {lineno + 1} {index}")
+            else:
+                out.append(line)
+
+    emit(name)
+    return "\n".join(out) + "\n", files
+
+
+def _explain(log: str, files_by_stage: dict[str, list[str]]) -> str:
+    """Rewrite the driver's ``N:LINE`` prefixes as ``glsl/file:LINE``."""
+    all_files = [f for fs in files_by_stage.values() for f in fs]
+    lines = []
+    for line in log.strip().splitlines():
+        m = _LOG_LINE.match(line)
+        if m:
+            idx, lineno = int(m.group(1)), m.group(2)
+            # The index is per stage; report every file it could mean when ambiguous.
+            names = sorted({fs[idx] for fs in files_by_stage.values() if idx < len(fs)})
+            where = " or ".join(f"glsl/{n}:{lineno}" for n in names) or f"{idx}:{lineno}"
+            line = f"{where}: {line[m.end():].lstrip('():, ')}"
+        lines.append(line)
+    return "\n".join(lines) if lines else "(no driver message)"
+
+
+class ProgramCache:
+    """One compiled program per (files, defines); programs are built once and reused."""
+
+    def __init__(self, ctx: moderngl.Context) -> None:
+        self.ctx = ctx
+        self._cache: dict[tuple, moderngl.Program] = {}
+
+    def get(self, vertex: str, fragment: str | None = None, geometry: str | None = None,
+            defines: Mapping[str, object] | None = None, varyings: tuple[str, ...] = ()) -> moderngl.Program:
+        defines = dict(defines or {})
+        key = (vertex, fragment, geometry, tuple(sorted((k, _define_value(v)) for k, v in defines.items())))
+        prog = self._cache.get(key)
+        if prog is None:
+            sources, files = {}, {}
+            for stage, name in (("vertex_shader", vertex), ("fragment_shader", fragment),
+                                ("geometry_shader", geometry)):
+                if name:
+                    sources[stage], files[stage] = assemble(name, defines)
+            try:
+                prog = self.ctx.program(**sources, varyings=varyings)
+            except moderngl.Error as e:
+                names = ", ".join(n for n in (vertex, geometry, fragment) if n)
+                raise ContextError(f"GLSL program ({names}) failed to build:\n"
+                                   f"{_explain(str(e), files)}") from None
+            self._cache[key] = prog
+        return prog
+
+    def release(self) -> None:
+        for prog in self._cache.values():
+            prog.release()
+        self._cache.clear()

@@ -1,0 +1,56 @@
+"""What a render stage is: a declaration of slots, a ``needed`` test and an ``execute``.
+
+A stage names the slots it reads and the targets it writes (format and size rule), with no
+GL in the declaration; the pipeline allocates the targets, wires slots by name, times the
+stage and skips it when ``needed`` is false. A stage builds its programs once per set of
+defines (through the shared cache) and allocates nothing while executing.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, ClassVar, Mapping
+
+if TYPE_CHECKING:
+    from ..pipeline import FrameIO
+    from ..scene import Scene
+    from ..settings import Settings
+
+# Bytes per texel, and moderngl (components, dtype) per format.
+FORMATS: dict[str, tuple[int, str, int]] = {
+    "rgba8": (4, "f1", 4),
+    "srgba8": (4, "f1", 4),
+    "rgba16f": (4, "f2", 8),
+    "rgba32f": (4, "f4", 16),
+    "r32f": (1, "f4", 4),
+    "depth24": (1, "depth", 4),
+}
+
+
+@dataclass(frozen=True)
+class Target:
+    """A texture a stage writes: its format and its size as a fraction of the viewport."""
+    format: str
+    scale: float = 1.0
+    clear: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
+
+    @property
+    def is_depth(self) -> bool:
+        return self.format.startswith("depth")
+
+
+class Stage:
+    """Base of every stage. Subclasses set ``name`` and override the hooks."""
+    name: ClassVar[str]
+
+    def reads(self, settings: "Settings") -> tuple[str, ...]:
+        """Slots this stage samples; a slot no stage wrote this frame is simply absent."""
+        return ()
+
+    def writes(self, settings: "Settings") -> Mapping[str, Target]:
+        return {}
+
+    def needed(self, scene: "Scene", settings: "Settings") -> bool:
+        return True
+
+    def execute(self, io: "FrameIO") -> None:
+        raise NotImplementedError

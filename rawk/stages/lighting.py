@@ -1,0 +1,44 @@
+"""Light pass: all lights in one draw, each a point the geometry shader turns into its
+ellipsoid's screen box, summed additively into the light buffer (Engel's light pre-pass)."""
+from __future__ import annotations
+
+import moderngl
+
+from .base import Stage, Target
+
+
+class LightingStage(Stage):
+    name = "lighting"
+
+    def reads(self, settings):
+        return ("gbuffer.normal", "depth")
+
+    def writes(self, settings):
+        out = {"light": Target(settings.light_buffer)}
+        if settings.specular == "rgb":
+            out["light.specular"] = Target(settings.light_buffer)
+        return out
+
+    def needed(self, scene, settings) -> bool:
+        return any(l.intensity > 0 and any(l.color) for l in scene.lights)
+
+    def execute(self, io) -> None:
+        s, view, ctx = io.settings, io.view, io.ctx
+        rgb = s.specular == "rgb"
+        prog = io.programs.get("lighting/light.vert", "lighting/light.frag", "lighting/light.geom",
+                               defines={"SPECULAR_RGB": rgb,
+                                        "BOUNDS_FULLSCREEN": s.light_bounds == "fullscreen"})
+        fbo = io.framebuffer(["light", "light.specular"] if rgb else ["light"])
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0)
+        if io.gpu.light_count == 0:
+            return
+        io.uniforms(prog, u_view=view.view, u_proj=view.proj, u_near=view.camera.near,
+                    u_pixel=(2.0 / view.width, 2.0 / view.height),
+                    u_viewport=(view.width, view.height), u_ray=view.ray)
+        io.bind(prog, s_normal="gbuffer.normal", s_depth="depth")
+        ctx.enable(moderngl.BLEND)
+        ctx.blend_equation = moderngl.FUNC_ADD
+        ctx.blend_func = moderngl.ONE, moderngl.ONE
+        io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
+        ctx.disable(moderngl.BLEND)

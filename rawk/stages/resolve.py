@@ -1,0 +1,30 @@
+"""Ambient + resolve: albedo times ambient and diffuse light, plus specular, into ``hdr``."""
+from __future__ import annotations
+
+from .base import Stage, Target
+
+
+class ResolveStage(Stage):
+    name = "resolve"
+
+    def reads(self, settings):
+        return ("gbuffer.albedo", "gbuffer.specular", "depth", "light", "light.specular")
+
+    def writes(self, settings):
+        # Radiance keeps the light buffer's precision: fp32 when the user asked for fp32.
+        return {"hdr": Target("rgba32f" if settings.light_buffer == "rgba32f" else "rgba16f")}
+
+    def execute(self, io) -> None:
+        has_light = io.has("light")
+        rgb = io.has("light.specular")
+        prog = io.programs.get("fullscreen.vert", "resolve/resolve.frag",
+                               defines={"HAS_LIGHT": has_light, "SPECULAR_RGB": rgb})
+        samplers = {"s_albedo": "gbuffer.albedo", "s_depth": "depth"}
+        if has_light:
+            samplers.update(s_specular="gbuffer.specular", s_light="light")
+        if rgb:
+            samplers["s_light_specular"] = "light.specular"
+        io.bind(prog, **samplers)
+        io.uniforms(prog, u_ambient=tuple(io.scene.ambient), u_background=tuple(io.scene.background))
+        io.framebuffer(["hdr"]).use()
+        io.fullscreen(prog)

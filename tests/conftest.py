@@ -1,0 +1,72 @@
+"""Shared GL fixtures: one EGL context for the session, GL errors checked around each use."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import rawk
+from rawk.context import create_headless
+
+
+@pytest.fixture(scope="session")
+def gl_ctx():
+    ctx = create_headless()
+    yield ctx
+    ctx.release()
+
+
+@pytest.fixture
+def render(gl_ctx):
+    """``render(scene, w, h, **settings) -> Frame``, asserting no GL error before or after."""
+    renderers = []
+
+    def _render(scene, width=32, height=32, camera=None, **settings):
+        assert gl_ctx.error == "GL_NO_ERROR"
+        overrides = {k.replace("__", "."): v for k, v in settings.items()}
+        r = rawk.Renderer(width, height, settings=rawk.Settings.from_dict(overrides), ctx=gl_ctx)
+        renderers.append(r)
+        frame = r.render(scene, camera)
+        assert gl_ctx.error == "GL_NO_ERROR"
+        return frame
+
+    yield _render
+    for r in renderers:
+        r.close()
+    assert gl_ctx.error == "GL_NO_ERROR"
+
+
+def pixel_rays(camera_pos, target, up, fov_y, width, height):
+    """World-space ray directions through pixel centres (DESIGN.md conventions), computed
+    here independently of rawk: (H, W, 3), not normalised, unit length along the view axis."""
+    pos, tgt, up = (np.asarray(v, np.float64) for v in (camera_pos, target, up))
+    f = tgt - pos
+    f /= np.linalg.norm(f)
+    r = np.cross(f, up)
+    r /= np.linalg.norm(r)
+    u = np.cross(r, f)
+    t = np.tan(np.radians(fov_y) / 2)
+    j = (np.arange(width) + 0.5) / width * 2 - 1
+    i = 1 - (np.arange(height) + 0.5) / height * 2
+    x = j[None, :, None] * t * width / height
+    y = i[:, None, None] * t
+    return f[None, None] + x * r[None, None] + y * u[None, None]
+
+
+def plane_hits(camera_pos, rays):
+    """Points where the rays meet the plane y = 0 (nan where they don't)."""
+    pos = np.asarray(camera_pos, np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = -pos[1] / rays[..., 1]
+    t = np.where(t > 0, t, np.nan)
+    return pos + t[..., None] * rays, t
+
+
+def attenuation(points, center, radii, rotation=np.eye(3)):
+    """DESIGN.md: d = |diag(1/r) R^T (p - c)|, Att = clamp(1 - d^2, 0, 1)^2; returns (Att, d)."""
+    local = (points - np.asarray(center)) @ np.asarray(rotation)   # rows: R^T (p - c)
+    d = np.linalg.norm(local / np.asarray(radii, np.float64), axis=-1)
+    return np.clip(1 - d * d, 0, 1) ** 2, d
+
+
+def lum(c):
+    return c @ np.array([0.2126, 0.7152, 0.0722])

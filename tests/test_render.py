@@ -1,0 +1,197 @@
+"""Small GL renders on llvmpipe against closed-form answers of the shading model."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import attenuation, lum, pixel_rays, plane_hits
+
+import rawk
+from rawk.meshes import primitive
+from rawk.scene import euler_matrix
+
+TOP = dict(position=(0.0, 4.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov_y=60.0)
+ANGLED = dict(position=(0.0, 3.0, 5.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y=50.0)
+
+
+def plane_scene(camera, albedo=(0.6, 0.5, 0.4), specular=0.0, power=16.0, ambient=(0, 0, 0), size=40.0):
+    scene = rawk.Scene(camera=rawk.Camera(near=0.05, far=100.0, **camera), ambient=ambient)
+    scene.add_mesh(primitive("plane", size=[size, size]),
+                   material=rawk.Material(albedo=albedo, specular=specular, specular_power=power))
+    return scene
+
+
+def exact_plane(camera, w, h, lights, albedo, specular=0.0, power=16.0, ambient=(0, 0, 0)):
+    """The exact model on the plane y = 0 (N = +y): (radiance, diffuse sums, spec terms)."""
+    rays = pixel_rays(camera["position"], camera["target"], camera["up"], camera["fov_y"], w, h)
+    p, _ = plane_hits(camera["position"], rays)
+    n = np.array([0.0, 1.0, 0.0])
+    v = np.asarray(camera["position"]) - p
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    diffuse = np.zeros(p.shape)
+    spec_rgb = np.zeros(p.shape)
+    spec_lum = np.zeros(p.shape[:2])
+    for light in lights:
+        att, _ = attenuation(p, light.position, light.radii, light.rotation_matrix())
+        l = np.asarray(light.position) - p
+        l /= np.linalg.norm(l, axis=-1, keepdims=True)
+        n_dot_l = np.maximum(l @ n, 0)
+        hv = l + v
+        hv /= np.linalg.norm(hv, axis=-1, keepdims=True)
+        s = np.maximum(hv @ n, 0) ** power
+        c = np.asarray(light.color) * light.intensity
+        a = (att * n_dot_l)[..., None] * c
+        diffuse += a
+        spec_rgb += a * s[..., None]
+        spec_lum += lum(a * s[..., None])
+    albedo = np.asarray(albedo)
+    base = np.asarray(ambient) * albedo + diffuse * albedo
+    return base + spec_rgb * specular, diffuse, spec_rgb, spec_lum, base
+
+
+def test_point_light_over_plane_diffuse(render):
+    light = rawk.PointLight(position=(0.3, 1.5, -0.2), color=(1.0, 0.9, 0.8), intensity=2.0, radius=3.0)
+    scene = plane_scene(TOP)
+    scene.add_light(light)
+    frame = render(scene, 48, 48)
+    exact = exact_plane(TOP, 48, 48, [light], (0.6, 0.5, 0.4))[0]
+    lit = exact > 1e-3
+    rel = np.abs(frame.hdr[lit] - exact[lit]) / exact[lit]
+    assert np.median(rel) < 0.015
+    assert np.abs(frame.hdr - exact).max() < 5e-3     # fp16 light buffer and G-buffer
+    assert (frame.hdr[~lit] < 2e-3).all()
+
+
+def test_two_coloured_lights_on_glossy_plane(render):
+    lights = [rawk.PointLight(position=(-0.6, 0.8, 0.0), color=(1.0, 0.1, 0.05), intensity=1.5, radius=3.0),
+              rawk.PointLight(position=(0.7, 1.2, 0.3), color=(0.1, 0.2, 1.0), intensity=1.5, radius=3.0)]
+    albedo, s, power = (0.3, 0.3, 0.3), 0.8, 24.0
+    scene = plane_scene(ANGLED, albedo, specular=s, power=power)
+    for light in lights:
+        scene.add_light(light)
+    w = h = 48
+    exact, diffuse, _, spec_lum, base = exact_plane(ANGLED, w, h, lights, albedo, s, power)
+    on_plane = np.isfinite(exact).all(axis=-1)
+    rgb = render(scene, w, h, specular="rgb", light_buffer="rgba32f").hdr
+    assert np.abs(rgb - np.nan_to_num(exact))[on_plane].max() < 2e-3
+    # The chromaticity reconstruction of DESIGN.md, computed here from the exact sums.
+    chroma = diffuse / (lum(diffuse)[..., None] + 1e-4) * spec_lum[..., None]
+    expected = base + chroma * s
+    approx = render(scene, w, h, specular="luminance", light_buffer="rgba32f").hdr
+    assert np.abs(approx - np.nan_to_num(expected))[on_plane].max() < 2e-3
+    # ... and it is not the exact model where the two lights' colours mix.
+    assert np.abs(approx - rgb)[on_plane].max() > 0.05
+
+
+def test_rotated_ellipsoid_footprint(render):
+    light = rawk.EllipsoidLight(position=(0.2, 0.3, -0.1), radii=(2.0, 0.6, 0.7), rotation=(0, 30, 0),
+                                color=(1.0, 1.0, 1.0), intensity=1.0)
+    scene = plane_scene(TOP, albedo=(1, 1, 1))
+    scene.add_light(light)
+    w = h = 64
+    frame = render(scene, w, h, light_buffer="rgba32f")
+    rays = pixel_rays(TOP["position"], TOP["target"], TOP["up"], TOP["fov_y"], w, h)
+    p, _ = plane_hits(TOP["position"], rays)
+    _, d = attenuation(p, light.position, light.radii, euler_matrix((0, 30, 0)))
+    outside, inside = d > 1.0, d < 0.95
+    assert inside.sum() > 200 and outside.sum() > 200
+    assert (frame.hdr[outside] == 0).all()
+    assert (frame.hdr[inside] > 0).all()
+    exact = exact_plane(TOP, w, h, [light], (1, 1, 1))[0]
+    assert np.abs(frame.hdr - exact).max() < 1e-3
+    # The footprint is the rotated ellipse: its long axis runs along R (1, 0, 0) = (cos30, 0, -sin30).
+    ys, xs = np.nonzero(frame.hdr[..., 0] > 0)
+    cov = np.cov(np.stack([xs, -ys]))
+    axis = np.linalg.eigh(cov)[1][:, -1]
+    assert abs(abs(axis @ [np.cos(np.radians(30)), np.sin(np.radians(30))]) - 1) < 0.02
+
+
+def test_zero_lights_is_ambient_times_albedo(render):
+    scene = plane_scene(ANGLED, albedo=(0.5, 0.25, 0.125), ambient=(0.2, 0.4, 0.8))
+    frame = render(scene, 32, 32)
+    assert "lighting" not in frame.stats["stages"]
+    on_plane = np.isfinite(frame.depth)
+    assert on_plane.sum() > 100
+    np.testing.assert_allclose(frame.hdr[on_plane], np.broadcast_to([0.1, 0.1, 0.1], (on_plane.sum(), 3)),
+                               rtol=1e-3)
+    assert (frame.hdr[~on_plane] == 0).all()       # background default [0, 0, 0]
+
+
+def random_lights(n, seed, radius=(0.5, 2.0), spread=3.0):
+    rng = np.random.default_rng(seed)
+    lights = []
+    for _ in range(n):
+        if rng.uniform() < 0.5:
+            lights.append(rawk.PointLight(position=tuple(rng.uniform([-spread, 0.05, -spread], [spread, 1.5, spread])),
+                                          color=tuple(rng.uniform(0.1, 1, 3)), intensity=float(rng.uniform(0.2, 1)),
+                                          radius=float(rng.uniform(*radius))))
+        else:
+            lights.append(rawk.EllipsoidLight(position=tuple(rng.uniform([-spread, 0.05, -spread], [spread, 1.5, spread])),
+                                              radii=tuple(rng.uniform(radius[0], radius[1], 3)),
+                                              rotation=tuple(rng.uniform(-90, 90, 3)),
+                                              color=tuple(rng.uniform(0.1, 1, 3)), intensity=float(rng.uniform(0.2, 1))))
+    return lights
+
+
+def test_gs_bounds_equal_fullscreen(render):
+    scene = plane_scene(ANGLED, specular=0.5, power=32)
+    scene.add_mesh(primitive("sphere", radius=0.6), material=rawk.Material(albedo=(0.7, 0.7, 0.7)),
+                   transform=np.array([[1, 0, 0, 0], [0, 1, 0, 0.6], [0, 0, 1, 0], [0, 0, 0, 1.0]]))
+    for light in random_lights(60, seed=1):
+        scene.add_light(light)
+    # A light around the camera: its bounds must fall back to the whole screen.
+    scene.add_light(rawk.PointLight(position=(0.0, 3.0, 5.0), radius=6.0, intensity=0.3))
+    gs = render(scene, 64, 48, light_bounds="gs", light_buffer="rgba32f")
+    full = render(scene, 64, 48, light_bounds="fullscreen", light_buffer="rgba32f")
+    assert gs.hdr.max() > 0.1
+    assert np.abs(gs.hdr - full.hdr).max() < 1e-3
+
+
+@pytest.mark.parametrize("n", [1000, 10000])
+def test_many_lights_match_the_closed_form(render, n):
+    lights = random_lights(n, seed=n, radius=(0.2, 0.8))
+    scale = 300.0 / n     # keep the sum in a comfortable range for every n
+    for light in lights:
+        light.intensity = light.intensity * scale
+    scene = plane_scene(TOP, albedo=(1, 1, 1))
+    for light in lights:
+        scene.add_light(light)
+    frame = render(scene, 32, 32, light_buffer="rgba32f")
+    assert frame.stats["lights"] == n
+    exact = exact_plane(TOP, 32, 32, lights, (1, 1, 1))[0]
+    assert np.isfinite(frame.hdr).all()
+    assert exact.max() > 0.05
+    assert np.abs(frame.hdr - exact).max() < 1e-3 * max(1.0, exact.max())
+
+
+def test_linear_depth(render):
+    scene = plane_scene(ANGLED, size=6.0)
+    frame = render(scene, 40, 30)
+    rays = pixel_rays(ANGLED["position"], ANGLED["target"], ANGLED["up"], ANGLED["fov_y"], 40, 30)
+    p, t = plane_hits(ANGLED["position"], rays)
+    # rays have unit length along the view axis, so t is the view depth.
+    inside = (np.abs(p[..., 0]) < 2.9) & (np.abs(p[..., 2]) < 2.9)
+    outside = ~((np.abs(np.nan_to_num(p[..., 0], nan=9)) <= 3.05) & (np.abs(np.nan_to_num(p[..., 2], nan=9)) <= 3.05))
+    assert inside.sum() > 100 and outside.sum() > 50
+    np.testing.assert_allclose(frame.depth[inside], t[inside], rtol=1e-5)
+    assert np.isinf(frame.depth[outside]).all()
+
+
+def test_display_is_srgb_of_hdr_with_linear_tonemap(render):
+    scene = plane_scene(ANGLED, albedo=(0.9, 0.5, 0.1), ambient=(0.3, 0.3, 0.3), size=4.0)
+    scene.background = (0.02, 0.2, 2.0)
+    frame = render(scene, 24, 24, tonemap="linear")
+    x = np.clip(frame.hdr, 0, 1)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * x ** (1 / 2.4) - 0.055)
+    assert np.abs(frame.color.astype(float) - srgb * 255).max() <= 1.0
+    np.testing.assert_allclose(frame.hdr[0, 0], [0.02, 0.2, 2.0], rtol=1e-3)   # background
+    assert frame.color[0, 0, 2] == 255
+
+
+def test_stats_name_every_stage_with_a_time(render):
+    scene = plane_scene(ANGLED)
+    scene.add_light(rawk.PointLight(position=(0, 1, 0), radius=2))
+    stats = render(scene, 16, 16).stats
+    assert stats["stages"] == ["geometry", "lighting", "resolve", "display"]
+    assert set(stats["gpu_ms"]) == set(stats["stages"])
+    assert all(v >= 0 for v in stats["gpu_ms"].values())
+    assert stats["gpu_bytes"] > 16 * 16 * (8 * 3 + 4 + 4 + 8 + 8 + 4)
