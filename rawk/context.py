@@ -92,6 +92,36 @@ class RawGL:
         delete = self._fn("glDeleteFramebuffers", ctypes.c_int, ctypes.POINTER(ctypes.c_uint))
         delete(1, ctypes.byref(ctypes.c_uint(glo)))
 
+    # -- timer queries: 64-bit results and a non-blocking availability test, both of which
+    # moderngl's Query lacks (its 32-bit result wraps after 4.29 s on slow software GL).
+    TIME_ELAPSED, QUERY_RESULT, QUERY_RESULT_AVAILABLE = 0x88BF, 0x8866, 0x8867
+
+    def gen_query(self) -> int:
+        out = ctypes.c_uint(0)
+        self._fn("glGenQueries", ctypes.c_int, ctypes.POINTER(ctypes.c_uint))(1, ctypes.byref(out))
+        return out.value
+
+    def delete_query(self, q: int) -> None:
+        self._fn("glDeleteQueries", ctypes.c_int, ctypes.POINTER(ctypes.c_uint))(1, ctypes.byref(ctypes.c_uint(q)))
+
+    def begin_timer(self, q: int) -> None:
+        self._fn("glBeginQuery", ctypes.c_uint, ctypes.c_uint)(self.TIME_ELAPSED, q)
+
+    def end_timer(self) -> None:
+        self._fn("glEndQuery", ctypes.c_uint)(self.TIME_ELAPSED)
+
+    def query_ready(self, q: int) -> bool:
+        out = ctypes.c_uint(0)
+        self._fn("glGetQueryObjectuiv", ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_uint))(
+            q, self.QUERY_RESULT_AVAILABLE, ctypes.byref(out))
+        return bool(out.value)
+
+    def query_ns(self, q: int) -> int:
+        out = ctypes.c_uint64(0)
+        self._fn("glGetQueryObjectui64v", ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_uint64))(
+            q, self.QUERY_RESULT, ctypes.byref(out))
+        return out.value
+
     def stencil(self, enable: bool, func: int = 0x0207, ref: int = 0, mask: int = 0xFF,
                 op: tuple[int, int, int] = (0x1E00, 0x1E00, 0x1E00), write_mask: int = 0xFF) -> None:
         """Stencil test state (defaults: GL_ALWAYS, keep/keep/keep)."""

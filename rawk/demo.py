@@ -16,7 +16,7 @@ HALL = (16.0, 5.0, 16.0)   # x, y, z extent in metres
 def demo_scene(time: float = 0.0, lights: int = N_POINT_LIGHTS, seed: int = 7) -> Scene:
     """The demo at animation time ``time`` (seconds): the point lights orbit slowly."""
     rng = np.random.default_rng(seed)
-    scene = Scene(camera=Camera(position=(0.0, 2.3, 7.2), target=(0.0, 1.3, -1.0), fov_y=55.0,
+    scene = Scene(camera=Camera(position=(0.0, 1.9, 4.6), target=(0.0, 1.3, -1.0), fov_y=60.0,
                                 near=0.05, far=60.0),
                   ambient=(0.012, 0.012, 0.014))
     sx, sy, sz = HALL
@@ -47,34 +47,40 @@ def demo_scene(time: float = 0.0, lights: int = N_POINT_LIGHTS, seed: int = 7) -
     add("box", lacquer, t=(-1.8, 0.45, -1.5), r=(0, 25, 0), extents=[0.9, 0.9, 0.9])
     add("sphere", metal, t=(2.0, 0.6, -2.2), radius=0.6)
     add("capsule", stone, t=(1.4, 0.5, 0.8), r=(0, 0, 90), radius=0.25, height=1.2)
-    add("box", stone, t=(0.0, 0.5, -1.0), extents=[0.7, 1.0, 0.7])   # pedestal
-    # The head on the pedestal: skull, jaw, nose, ears, neck, eyes.
-    hx, hy, hz = 0.0, 1.55, -1.0
-    add("cylinder", skin, t=(hx, 1.12, hz), radius=0.11, height=0.25)
-    add("sphere", skin, t=(hx, hy, hz), s=(0.92, 1.12, 1.0), radius=0.25)
-    add("sphere", skin, t=(hx, hy - 0.13, hz + 0.05), s=(0.8, 0.7, 0.85), radius=0.22)
-    add("capsule", skin, t=(hx, hy, hz + 0.24), r=(-20, 0, 0), radius=0.035, height=0.09)
+    add("box", stone, t=(0.0, 0.55, -1.0), extents=[0.8, 1.1, 0.8])   # pedestal
+    # A bust on the pedestal, built from primitives in head units (1 = 0.5 m).
+    k, hx, hy, hz = 1.6, 0.0, 1.1, -1.0
+
+    def head(kind, t, s=1.0, r=(0, 0, 0), **params):
+        params = {n: v * k for n, v in params.items()}
+        add(kind, skin, t=(hx + t[0] * k, hy + t[1] * k, hz + t[2] * k), r=r, s=s, **params)
+
+    head("cylinder", (0, 0.1, 0), radius=0.11, height=0.25)                      # neck
+    head("sphere", (0, 0.43, 0), s=(0.92, 1.12, 1.0), radius=0.25)               # skull
+    head("sphere", (0, 0.30, 0.05), s=(0.8, 0.7, 0.85), radius=0.22)             # jaw
+    head("capsule", (0, 0.42, 0.24), r=(-20, 0, 0), radius=0.035, height=0.09)   # nose
     for side in (-1, 1):
-        add("sphere", skin, t=(hx + side * 0.23, hy, hz), s=(0.35, 1.0, 0.7), radius=0.07)
-        add("sphere", eye, t=(hx + side * 0.085, hy + 0.05, hz + 0.215), radius=0.03)
+        head("sphere", (side * 0.23, 0.43, 0), s=(0.35, 1.0, 0.7), radius=0.07)    # ears
+        add("sphere", eye, t=(hx + side * 0.085 * k, hy + 0.48 * k, hz + 0.215 * k), radius=0.03 * k)
 
     # Key and rim lights for the head, then the coloured point lights.
-    scene.add_light(PointLight(position=(1.2, 2.4, 0.6), color=(1.0, 0.85, 0.7), intensity=2.5, radius=4.5))
+    scene.add_light(PointLight(position=(1.0, 2.3, 0.3), color=(1.0, 0.85, 0.7), intensity=1.6, radius=3.2))
     scene.add_light(PointLight(position=(-1.0, 1.9, -2.2), color=(0.5, 0.7, 1.0), intensity=1.5, radius=3.0))
     phase = rng.uniform(0, 2 * np.pi, lights)
     orbit = rng.uniform(0.2, 0.8, lights)
     for i in range(lights):
-        x = rng.uniform(-sx / 2 + 0.5, sx / 2 - 0.5)
-        z = rng.uniform(-sz / 2 + 0.5, sz / 2 - 0.5)
-        y = rng.uniform(0.15, 3.5)
+        # Small lights hovering low over the floor and along the walls, as pools of colour.
+        x = rng.uniform(-sx / 2 + 0.3, sx / 2 - 0.3)
+        z = rng.uniform(-sz / 2 + 0.3, sz / 2 - 0.3)
+        y = rng.uniform(0.1, 1.2) if rng.uniform() < 0.7 else rng.uniform(1.2, 4.0)
         a = phase[i] + 0.5 * time
         pos = (x + orbit[i] * np.cos(a), y, z + orbit[i] * np.sin(a))
         color = colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(0.5, 0.9), 1.0)
-        scene.add_light(PointLight(position=pos, color=color, intensity=float(rng.uniform(0.5, 1.2)),
-                                   radius=float(rng.uniform(1.0, 2.2))))
+        scene.add_light(PointLight(position=pos, color=color, intensity=float(rng.uniform(0.8, 2.0)),
+                                   radius=float(rng.uniform(0.6, 1.4))))
     # Ellipsoidal lights: long glows along the walls and a flattened pool on the floor.
-    scene.add_light(EllipsoidLight(position=(0, 4.2, -7.6), radii=(7.0, 1.2, 1.6), color=(1.0, 0.55, 0.25), intensity=1.6))
-    scene.add_light(EllipsoidLight(position=(-7.6, 2.5, -1.0), radii=(1.4, 2.0, 6.0), rotation=(0, 0, 10), color=(0.3, 0.5, 1.0), intensity=1.2))
-    scene.add_light(EllipsoidLight(position=(7.6, 2.5, -1.0), radii=(1.4, 2.0, 6.0), rotation=(0, 0, -10), color=(0.9, 0.3, 0.8), intensity=1.2))
+    scene.add_light(EllipsoidLight(position=(0, 4.2, -7.6), radii=(7.0, 1.2, 1.6), color=(1.0, 0.55, 0.25), intensity=0.7))
+    scene.add_light(EllipsoidLight(position=(-7.6, 2.5, -1.0), radii=(1.4, 2.0, 6.0), rotation=(0, 0, 10), color=(0.3, 0.5, 1.0), intensity=0.6))
+    scene.add_light(EllipsoidLight(position=(7.6, 2.5, -1.0), radii=(1.4, 2.0, 6.0), rotation=(0, 0, -10), color=(0.9, 0.3, 0.8), intensity=0.6))
     scene.add_light(EllipsoidLight(position=(2.0, 0.2, -2.2), radii=(2.5, 0.6, 1.2), rotation=(0, 35, 0), color=(1.0, 0.8, 0.4), intensity=1.5))
     return scene

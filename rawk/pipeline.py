@@ -2,12 +2,14 @@
 from __future__ import annotations
 
 from collections import deque
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import moderngl
 import numpy as np
 
+from .context import RawGL
 from .errors import ContextError
 from .gpu_scene import GpuScene
 from .scene import Camera, Scene
@@ -17,26 +19,32 @@ from .stages.base import FORMATS, Stage, Target
 
 
 class GpuTimers:
-    """A ring of GL time queries per stage, read ``lag`` frames after they were issued so
-    reading never waits for the GPU. ``collect_now`` is for callers that have already
-    synchronised (a frame read back to the CPU), where the newest results are ready."""
+    """GL time queries per stage, read only once the GPU reports them available, so reading
+    never stalls; ``collect_now`` waits, for callers that have synchronised anyway (a frame
+    read back to the CPU). ``last`` holds the newest complete frame's ``{stage: ms}``."""
 
-    def __init__(self, ctx: moderngl.Context, lag: int = 3) -> None:
-        self.ctx, self.lag = ctx, lag
-        self._free: list[moderngl.Query] = []
-        self._pending: deque[list[tuple[str, moderngl.Query]]] = deque()
-        self._current: list[tuple[str, moderngl.Query]] = []
+    def __init__(self, gl: RawGL) -> None:
+        self.gl = gl
+        self._free: list[int] = []
+        self._pending: deque[list[tuple[str, int]]] = deque()
+        self._current: list[tuple[str, int]] = []
         self.last: dict[str, float] = {}
 
-    def query(self, name: str) -> moderngl.Query:
-        q = self._free.pop() if self._free else self.ctx.query(time=True)
+    @contextmanager
+    def time(self, name: str):
+        q = self._free.pop() if self._free else self.gl.gen_query()
         self._current.append((name, q))
-        return q
+        self.gl.begin_timer(q)
+        try:
+            yield
+        finally:
+            self.gl.end_timer()
 
     def end_frame(self) -> None:
         self._pending.append(self._current)
         self._current = []
-        while len(self._pending) > self.lag:
+        # Results arrive in order: read every frame whose last query is done.
+        while self._pending and (not self._pending[0] or self.gl.query_ready(self._pending[0][-1][1])):
             self._read(self._pending.popleft())
 
     def collect_now(self) -> dict[str, float]:
@@ -44,12 +52,16 @@ class GpuTimers:
             self._read(self._pending.popleft())
         return dict(self.last)
 
-    def _read(self, frame: list[tuple[str, moderngl.Query]]) -> None:
-        self.last = {name: q.elapsed / 1e6 for name, q in frame}
+    def _read(self, frame: list[tuple[str, int]]) -> None:
+        if frame:
+            self.last = {name: self.gl.query_ns(q) / 1e6 for name, q in frame}
         self._free.extend(q for _, q in frame)
 
     def release(self) -> None:
-        # moderngl exposes no release for queries; they go with their context.
+        for frame in list(self._pending) + [self._current]:
+            self._free.extend(q for _, q in frame)
+        for q in self._free:
+            self.gl.delete_query(q)
         self._free.clear()
         self._pending.clear()
         self._current = []
@@ -116,12 +128,12 @@ class FrameIO:
 
 
 class Pipeline:
-    def __init__(self, ctx: moderngl.Context, stages: Sequence[Stage]) -> None:
-        self.ctx = ctx
+    def __init__(self, ctx: moderngl.Context, stages: Sequence[Stage], gl: RawGL) -> None:
+        self.ctx, self.gl = ctx, gl
         self.stages = list(stages)
         self.programs = ProgramCache(ctx)
         self.gpu_scene = GpuScene(ctx)
-        self.timers = GpuTimers(ctx)
+        self.timers = GpuTimers(gl)
         self.textures: dict[str, moderngl.Texture] = {}
         self._specs: dict[str, tuple[Target, tuple[int, int]]] = {}
         self._fbos: dict[tuple, moderngl.Framebuffer] = {}
@@ -208,8 +220,7 @@ class Pipeline:
         outer = self.ctx.fbo or self._outer   # the caller's framebuffer, bound again after
         self.written = set()
         for stage in active:
-            q = self.timers.query(stage.name)
-            with q:
+            with self.timers.time(stage.name):
                 stage.execute(io)
             self.written.update(stage.writes(settings))
         self.timers.end_frame()

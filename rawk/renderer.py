@@ -8,7 +8,7 @@ from typing import Any
 import moderngl
 import numpy as np
 
-from .context import create_headless
+from .context import RawGL, create_headless
 from .errors import ContextError, SettingsError
 from .pipeline import Pipeline, View
 from .scene import Camera, Scene
@@ -39,18 +39,20 @@ class Renderer:
     """``with Renderer(width, height, settings=Settings(preset="balanced")) as r: r.render(scene)``
 
     The context is headless EGL on device ``gpu`` unless a moderngl context is given (the
-    viewer passes its window's). Settings are the user's; a scene file's ``"settings"``
+    viewer passes its window's, with a ``RawGL`` on the window's GetProcAddress). Settings are the user's; a scene file's ``"settings"``
     apply over the preset and under the user's explicit keys.
     """
 
     def __init__(self, width: int = 1280, height: int = 720, settings: Settings | None = None,
-                 gpu: int | None = None, ctx: moderngl.Context | None = None) -> None:
+                 gpu: int | None = None, ctx: moderngl.Context | None = None,
+                 gl: RawGL | None = None) -> None:
         if settings is not None and not isinstance(settings, Settings):
             raise SettingsError(f"settings: expected rawk.Settings, got {type(settings).__name__}")
         self.settings = settings or Settings()
         self._own_ctx = ctx is None
         self.ctx = ctx or create_headless(gpu)
-        self.pipeline = Pipeline(self.ctx, default_stages())
+        # Raw GL entry points come from EGL unless the caller's context has its own loader.
+        self.pipeline = Pipeline(self.ctx, default_stages(), gl or RawGL())
         self.resize(width, height)
 
     def resize(self, width: int, height: int) -> None:

@@ -550,6 +550,30 @@ def _settings_field(value: Any) -> dict[str, Any]:
     return validate_overrides({} if value is None else value, "Scene.settings")
 
 
+# Auto-framing looks from the front (+z) and above, at the bounds' sphere with a margin.
+_VIEW_DIRECTION = np.array([0.0, 0.5, 1.0]) / math.sqrt(1.25)
+_FRAME_MARGIN = 1.05
+
+
+def _direction(azimuth: float, elevation: float) -> np.ndarray:
+    """A unit vector `azimuth` degrees right of the front (+z), `elevation` degrees up."""
+    az, el = math.radians(azimuth), math.radians(elevation)
+    return np.array([math.sin(az) * math.cos(el), math.sin(el), math.cos(az) * math.cos(el)])
+
+
+# Scene.for_model's three-point rig: (direction from the model, colour, strength).
+_LIGHT_RIG = (
+    (_direction(40.0, 40.0), (1.0, 0.96, 0.9), 1.0),     # key: front right, above; warm
+    (_direction(-50.0, 15.0), (0.9, 0.95, 1.0), 0.35),   # fill: front left, low; cool
+    (_direction(160.0, 50.0), (1.0, 1.0, 1.0), 0.6),     # rim: behind, high
+)
+
+
+def _bounding_sphere(bounds: np.ndarray) -> tuple[np.ndarray, float]:
+    """Centre and radius of the sphere through the corners of a (2, 3) min/max box."""
+    return bounds.mean(axis=0), float(np.linalg.norm(bounds[1] - bounds[0])) / 2.0
+
+
 class Scene(Versioned):
     """Meshes, lights, a camera and the scene-wide colours and setting overrides.
 
@@ -635,20 +659,41 @@ class Scene(Versioned):
         boxes = np.array([m.bounds() for m in self._meshes])
         return np.array([boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)])
 
-    def frame_camera(self) -> Camera:
-        """A camera (fov 50°) that sees all meshes, looking from the front (+z) and above."""
+    def frame_camera(self, fov_y: float = 50.0, aspect: float = 16.0 / 9.0) -> Camera:
+        """A camera from the front (+z) and above, aimed at the bounds' centre, that fits the
+        bounds' sphere in both the vertical and the horizontal field of view at ``aspect``."""
         bounds = self.bounds()
         if bounds is None:
-            return Camera(position=(0.0, 2.0, 6.0), target=(0.0, 1.0, 0.0))
-        centre = bounds.mean(axis=0)
-        radius = max(float(np.linalg.norm(bounds[1] - bounds[0])) / 2.0, 1e-6)
-        fov = 50.0
-        # Fit the bounding sphere in the vertical field of view, with a margin.
-        distance = 1.1 * radius / math.sin(math.radians(fov) / 2.0)
-        direction = np.array([0.0, 0.5, 1.0]) / math.sqrt(1.25)
-        return Camera(position=centre + distance * direction, target=centre, fov_y=fov,
-                      near=max(distance - radius, 0.0) * 0.5 + distance * 1e-3,
-                      far=(distance + radius) * 2.0)
+            return Camera(position=(0.0, 2.0, 6.0), target=(0.0, 1.0, 0.0), fov_y=fov_y)
+        centre, radius = _bounding_sphere(bounds)
+        half_y = math.radians(fov_y) / 2.0
+        half = min(half_y, math.atan(aspect * math.tan(half_y)))
+        distance = _FRAME_MARGIN * radius / math.sin(half)
+        # The near plane sits well in front of the sphere (room to orbit or dolly in) but not
+        # closer than needed: far/near stays small, so depth precision is fine at any scale.
+        return Camera(position=centre + distance * _VIEW_DIRECTION, target=centre, fov_y=fov_y,
+                      near=max(distance - 2.0 * radius, 1e-3 * radius),
+                      far=distance + 2.0 * radius)
+
+    @classmethod
+    def for_model(cls, path: str | Path, ambient=(0.03, 0.03, 0.03)) -> Scene:
+        """A scene showing one model file: framed by :meth:`frame_camera` (fov 45°, 16:9)
+        and lit by a key, a fill and a rim point light scaled to the model's bounds."""
+        scene = cls(ambient=ambient)
+        scene.add_mesh(path)
+        scene.camera = scene.frame_camera(fov_y=45.0)
+        centre, radius = _bounding_sphere(scene.bounds())
+        for direction, color, strength in _LIGHT_RIG:
+            # Each light sits 2 radii from the centre with a 4-radius volume, so the whole
+            # bounding sphere is inside it; its intensity makes strength · albedo the radiance
+            # of a surface at the centre facing it (the key: 0.8 albedo -> 0.8 radiance).
+            distance, light_radius = 2.0 * radius, 4.0 * radius
+            falloff = (1.0 - (distance / light_radius) ** 2) ** 2
+            lum = 0.2126 * color[0] + 0.7152 * color[1] + 0.0722 * color[2]
+            scene.add_light(PointLight(position=centre + distance * direction, color=color,
+                                       intensity=strength / (falloff * lum),
+                                       radius=light_radius))
+        return scene
 
     @classmethod
     def load(cls, path: str | Path) -> Scene:

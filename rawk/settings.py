@@ -200,12 +200,15 @@ def validate_overrides(mapping: Mapping[str, Any], where: str) -> dict[str, Any]
     if not isinstance(mapping, Mapping):
         raise SettingsError(f"{where}: expected an object of settings, got {type(mapping).__name__}")
     flat: dict[str, Any] = {}
-    for key, value in mapping.items():
-        if isinstance(value, Mapping):
-            for sub, v in validate_overrides(value, where).items():
-                flat[f"{key}.{sub}"] = v
-        else:
-            flat[str(key)] = value
+
+    def flatten(m: Mapping, prefix: str) -> None:
+        for key, value in m.items():
+            if isinstance(value, Mapping):
+                flatten(value, f"{prefix}{key}.")
+            else:
+                flat[f"{prefix}{key}"] = value
+
+    flatten(mapping, "")
     meta = dict(options())
     out = {}
     for key, value in flat.items():

@@ -5,6 +5,7 @@
 uniform vec3 u_albedo;
 uniform vec3 u_specular;
 uniform float u_power;
+uniform bool u_mirrored;      // the model matrix flips handedness, and with it the winding
 uniform sampler2D s_albedo;   // sRGB8_ALPHA8: the hardware decodes to linear
 
 in vec3 v_position;
@@ -22,7 +23,8 @@ void main() {
     float len = length(n);
     // Opposite vertex normals can interpolate to zero: fall back to the face normal.
     n = len > 1e-12 ? n / len : normalize(cross(dFdx(v_position), dFdy(v_position)));
-    if (!gl_FrontFacing) n = -n;   // two-sided: imported models are not reliably closed
+    // Two-sided: imported models are not reliably closed, so a back face shows its back.
+    if (gl_FrontFacing == u_mirrored) n = -n;
     o_normal = vec4(n, u_power);
     o_albedo = vec4(u_albedo * v_color * texture(s_albedo, v_uv).rgb, 1.0);
     o_specular = vec4(u_specular, 1.0);

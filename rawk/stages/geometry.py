@@ -35,7 +35,8 @@ class GeometryStage(Stage):
             mv = view.view @ item.model
             normal_matrix = np.linalg.inv(mv[:3, :3]).T
             io.uniforms(prog, u_model_view=mv, u_normal_matrix=normal_matrix, u_albedo=item.albedo,
-                        u_specular=item.specular, u_power=item.power)
+                        u_specular=item.specular, u_power=item.power,
+                        u_mirrored=bool(np.linalg.det(mv[:3, :3]) < 0))
             item.texture.use(0)
             io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
         ctx.disable(moderngl.DEPTH_TEST)
