@@ -142,9 +142,25 @@ class Pipeline:
         self.size = (0, 0)
         # What to bind when ours go away (a standalone context starts with none bound).
         self._outer = ctx.fbo or ctx.detect_framebuffer(0)
+        self._prime_timers()
         max_size = ctx.info["GL_MAX_TEXTURE_SIZE"]
         vp = ctx.info.get("GL_MAX_VIEWPORT_DIMS", (max_size, max_size))
         self.max_size = (min(max_size, vp[0]), min(max_size, vp[1]))
+
+    def _prime_timers(self) -> None:
+        """llvmpipe's first timed query that renders anything reports the time since some
+        epoch (seen: 1.09e6 ms); spend it on a 1x1 clear so the first frame's times are real."""
+        tex = self.ctx.texture((1, 1), 4)
+        fbo = self.ctx.framebuffer([tex])
+        with self.timers.time("prime"):
+            fbo.use()
+            fbo.clear()
+        self.timers.end_frame()
+        self.timers.collect_now()
+        self.timers.last = {}
+        self._outer.use()
+        fbo.release()
+        tex.release()
 
     # -- targets --------------------------------------------------------------------------
     def _allocate(self, wanted: Mapping[str, Target], size: tuple[int, int]) -> None:
