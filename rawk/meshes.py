@@ -232,6 +232,25 @@ def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
+def _is_placeholder(material: SimpleMaterial) -> bool:
+    """trimesh invents a material (a tiny uniform grey image read from no file) for files
+    with texture coordinates but none of their own; that is "no material", not a texture."""
+    image = material.image
+    if image is None or "file_path" in getattr(image, "info", {}):
+        return False
+    return image.size[0] * image.size[1] <= 4 and len(np.unique(np.asarray(image).reshape(-1))) == 1
+
+
+class _Resolver(trimesh.resolvers.FilePathResolver):
+    """Finds files an MTL or glTF names with Windows separators (``map_Kd .\\tex.jpg``)."""
+
+    def get(self, name: str) -> bytes:
+        try:
+            return super().get(name)
+        except (FileNotFoundError, ValueError):
+            return super().get(name.replace("\\", "/"))
+
+
 def _convert(mesh: trimesh.Trimesh, name: str, srgb_colors: bool) -> tuple[Geometry, dict]:
     """A trimesh mesh's arrays and material, as a Geometry and Material kwargs."""
     positions, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
@@ -251,7 +270,7 @@ def _convert(mesh: trimesh.Trimesh, name: str, srgb_colors: bool) -> tuple[Geome
             if source.alphaMode == "BLEND":
                 material.update(kind="transparent", opacity=float(factor[3]) / 255.0)
             image = source.baseColorTexture
-        elif isinstance(source, SimpleMaterial):
+        elif isinstance(source, SimpleMaterial) and not _is_placeholder(source):
             material["albedo"] = tuple(np.asarray(source.diffuse[:3]) / 255.0)
             image = source.image
         if source is not None and isinstance(getattr(source, "name", None), str):
@@ -362,7 +381,7 @@ def load_mesh_file(path: str | Path) -> list[Part]:
     try:
         _precheck(path, ext)
         try:
-            loaded = trimesh.load(str(path), force="scene", process=False)
+            loaded = trimesh.load(str(path), force="scene", process=False, resolver=_Resolver(str(path)))
             # glTF stores linear vertex colours; PLY and OBJ store display (sRGB) colours.
             entries = _entries(loaded, srgb_colors=ext not in (".glb", ".gltf"))
         except SceneError:

@@ -38,18 +38,26 @@ def _encode_exr(array: np.ndarray) -> bytes:
         return Path(tmp.name).read_bytes()
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
 def write_all(outputs: dict[Path, np.ndarray]) -> None:
     """Encode every output first, then move each into place atomically; on any failure
     nothing new is left behind (files that existed before keep their old contents)."""
     encoded = {Path(p): encode(Path(p), a) for p, a in outputs.items()}
     temps: list[tuple[str, Path]] = []
+    mode_mask = _umask()
     try:
         for path, data in encoded.items():
             path.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            temps.append((tmp, path))
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
-            temps.append((tmp, path))
+            os.chmod(tmp, 0o666 & ~mode_mask)   # mkstemp makes 0600; outputs are ordinary files
         for tmp, path in temps:
             os.replace(tmp, path)
     finally:

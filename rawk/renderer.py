@@ -65,7 +65,7 @@ class Renderer:
         return self.settings.layered(scene.settings or {})
 
     def view(self, scene: Scene, camera: Camera | None = None) -> View:
-        camera = camera or scene.camera or scene.frame_camera()
+        camera = camera or scene.camera or scene.frame_camera(aspect=self.width / self.height)
         return View(camera, camera.view_matrix(), camera.projection_matrix(self.width / self.height),
                     self.width, self.height)
 

@@ -683,12 +683,12 @@ class Scene(Versioned):
         scene.add_mesh(path)
         scene.camera = scene.frame_camera(fov_y=45.0)
         centre, radius = _bounding_sphere(scene.bounds())
+        # Each light sits 2 radii from the centre with a 4-radius volume, so the whole
+        # bounding sphere is inside it; its intensity makes strength · albedo the radiance of
+        # a surface at the centre facing it (the key: 0.8 albedo -> 0.8 radiance).
+        distance, light_radius = 2.0 * radius, 4.0 * radius
+        falloff = (1.0 - (distance / light_radius) ** 2) ** 2
         for direction, color, strength in _LIGHT_RIG:
-            # Each light sits 2 radii from the centre with a 4-radius volume, so the whole
-            # bounding sphere is inside it; its intensity makes strength · albedo the radiance
-            # of a surface at the centre facing it (the key: 0.8 albedo -> 0.8 radiance).
-            distance, light_radius = 2.0 * radius, 4.0 * radius
-            falloff = (1.0 - (distance / light_radius) ** 2) ** 2
             lum = 0.2126 * color[0] + 0.7152 * color[1] + 0.0722 * color[2]
             scene.add_light(PointLight(position=centre + distance * direction, color=color,
                                        intensity=strength / (falloff * lum),
