@@ -238,7 +238,8 @@ def _is_placeholder(material: SimpleMaterial) -> bool:
     image = material.image
     if image is None or "file_path" in getattr(image, "info", {}):
         return False
-    return image.size[0] * image.size[1] <= 4 and len(np.unique(np.asarray(image).reshape(-1))) == 1
+    pixels = np.asarray(image).reshape(image.size[0] * image.size[1], -1)
+    return len(pixels) <= 4 and len(np.unique(pixels, axis=0)) == 1
 
 
 class _Resolver(trimesh.resolvers.FilePathResolver):
