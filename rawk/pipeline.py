@@ -18,6 +18,9 @@ from .shaders import ProgramCache
 from .stages.base import FORMATS, Stage, Target
 
 
+BACK = "#back"   # suffix of the second texture of a slot that a stage updates in place
+
+
 class GpuTimers:
     """GL time queries per stage, read only once the GPU reports them available, so reading
     never stalls; ``collect_now`` waits, for callers that have synchronised anyway (a frame
@@ -101,7 +104,11 @@ class FrameIO:
         return self._pipeline.textures[slot]
 
     def framebuffer(self, colors: Sequence[str], depth: str | None = None) -> moderngl.Framebuffer:
-        return self._pipeline.framebuffer(tuple(colors), depth)
+        """A framebuffer over these slots. A slot the stage both reads and writes is drawn
+        into its second texture, so ``texture(slot)`` still gives the previous contents."""
+        p = self._pipeline
+        pick = lambda s: p.textures[s + BACK] if s in p.in_place else p.textures[s]
+        return p.framebuffer(tuple(pick(c) for c in colors), pick(depth) if depth else None)
 
     def fullscreen(self, program: moderngl.Program) -> None:
         self._pipeline.fullscreen_vao(program).render(moderngl.TRIANGLES, vertices=3)
@@ -139,6 +146,7 @@ class Pipeline:
         self._fbos: dict[tuple, moderngl.Framebuffer] = {}
         self._fs_vaos: dict[int, moderngl.VertexArray] = {}
         self.written: set[str] = set()
+        self.in_place: set[str] = set()
         self.size = (0, 0)
         # What to bind when ours go away (a standalone context starts with none bound).
         self._outer = ctx.fbo or ctx.detect_framebuffer(0)
@@ -193,16 +201,16 @@ class Pipeline:
         self._specs.pop(slot, None)
         if tex is None:
             return
-        for key in [k for k in self._fbos if slot in k[0] or slot == k[1]]:
+        for key in [k for k in self._fbos if tex.glo in k[0] or tex.glo == k[1]]:
             self._fbos.pop(key).release()
         tex.release()
 
-    def framebuffer(self, colors: tuple[str, ...], depth: str | None) -> moderngl.Framebuffer:
-        key = (colors, depth)
+    def framebuffer(self, colors: tuple[moderngl.Texture, ...],
+                    depth: moderngl.Texture | None) -> moderngl.Framebuffer:
+        key = (tuple(t.glo for t in colors), depth.glo if depth else None)
         fbo = self._fbos.get(key)
         if fbo is None:
-            fbo = self.ctx.framebuffer([self.textures[c] for c in colors],
-                                       self.textures[depth] if depth else None)
+            fbo = self.ctx.framebuffer(list(colors), depth)
             self._fbos[key] = fbo
         return fbo
 
@@ -229,16 +237,24 @@ class Pipeline:
         active = [s for s in self.stages if s.needed(scene, settings)]
         wanted: dict[str, Target] = {}
         for stage in active:
-            wanted.update(stage.writes(settings))
+            for slot, target in stage.writes(settings).items():
+                wanted[slot] = target
+                if slot in stage.reads(settings):
+                    wanted[slot + BACK] = target
         self._allocate(wanted, (w, h))
         self.size = (w, h)
         io = FrameIO(self, scene, settings, view)
         outer = self.ctx.fbo or self._outer   # the caller's framebuffer, bound again after
         self.written = set()
         for stage in active:
+            writes = stage.writes(settings)
+            self.in_place = {s for s in writes if s in stage.reads(settings) and s in self.written}
             with self.timers.time(stage.name):
                 stage.execute(io)
-            self.written.update(stage.writes(settings))
+            for slot in self.in_place:   # the new contents become the slot's
+                self.textures[slot], self.textures[slot + BACK] = self.textures[slot + BACK], self.textures[slot]
+            self.in_place = set()
+            self.written.update(writes)
         self.timers.end_frame()
         outer.use()
         return [s.name for s in active]

@@ -65,16 +65,12 @@ def _coerce(key: str, meta: Mapping, value: Any) -> Any:
 
 
 class _Group:
-    """Preset filling and validation shared by every settings dataclass."""
+    """Preset filling shared by every settings dataclass."""
 
     def _resolve(self, preset: str) -> None:
         for f in fields(self):
-            value = getattr(self, f.name)
-            if value is None:
-                value = f.metadata["presets"][preset]
-            else:
-                value = _coerce(f.name, f.metadata, value)
-            object.__setattr__(self, f.name, value)
+            if getattr(self, f.name) is None:   # explicit values were validated already
+                object.__setattr__(self, f.name, f.metadata["presets"][preset])
 
 
 @dataclass(frozen=True)
@@ -97,23 +93,83 @@ class LightingSettings(_Group):
 
 
 @dataclass(frozen=True)
+class ShadowSettings(_Group):
+    """Cube shadow maps of shadowed lights, exponential shadow maps, the shadow cache
+    (Engel FMX 2011; Annen et al. 2008 / Salvi 2008 ESM)."""
+    path: str = option(
+        "How cube maps are rendered: `gs` one pass, a geometry shader culls and emits each "
+        "triangle per face; `vs` one pass, the vertex shader projects onto the three axes and "
+        "the geometry shader only unpacks faces; `sixpass` one draw per face; `auto` the path "
+        "measured fastest on this GPU.", presets="auto", choices=("gs", "vs", "sixpass", "auto"))
+    resolution: int = option("Cube face size in texels.", presets={"fast": 256, "balanced": 512,
+                             "reference": 1024}, lo=16, hi=4096, type=int)
+    bits: int = option("Stored distance precision: 16 (UNORM16 linear distance) or 32 (float).",
+                       presets={"fast": 16, "balanced": 16, "reference": 32}, choices=(16, 32), type=int)
+    esm_k: float = option(
+        "ESM sharpness k in clamp(2 - exp(k (z - d)), 0, 1), z and d in units of the light's "
+        "extent: fully dark ln(2)/k behind the occluder. Evaluated on the difference, so no k "
+        "overflows.", presets={"fast": 40.0, "balanced": 80.0, "reference": 160.0}, lo=1.0, hi=500.0,
+        type=float)
+    bias: float = option("Receiver offset along its normal, in shadow-map texels at its distance.",
+                         presets=1.5, lo=0.0, hi=16.0, type=float)
+    cache_mb: float = option("Byte budget of the cube-map pool, in MiB (75: about 100 cubes of "
+                             "256^2 x 6 at 16 bits).", presets=75.0, lo=1.0, hi=65536.0, type=float)
+    updates_per_frame: int = option(
+        "Re-renders of existing maps allowed per frame (maps never rendered are always "
+        "rendered).", presets={"fast": 4, "balanced": 8, "reference": 4096}, lo=0, hi=4096, type=int)
+
+
+@dataclass(frozen=True)
+class SkinSettings(_Group):
+    """Screen-space subsurface scattering of skin (Hable et al. 2009; Jimenez et al. 2009;
+    d'Eon & Luebke 2007)."""
+    mode: str = option(
+        "`jittered`: one pass of jittered disc taps with Hable's per-channel weights (RawK); "
+        "`separable`: d'Eon's six-Gaussian profile as separable blurs (the accurate path); "
+        "`off`: skin is shaded as opaque.", presets={"fast": "jittered", "balanced": "jittered",
+                                                     "reference": "separable"},
+        choices=("jittered", "separable", "off"))
+    samples: int = option("Taps of the SSS kernel.", presets={"fast": 7, "balanced": 13, "reference": 25},
+                          choices=(7, 13, 25), type=int)
+    width: float = option("Scattering width in world units (metres): the scale of the profile.",
+                          presets=0.01, lo=1e-5, hi=1.0, type=float)
+
+
+@dataclass(frozen=True)
+class BloomSettings(_Group):
+    """Bloom: bright-pass, a downsample/upsample chain, added to the HDR image."""
+    strength: float = option("Amount of bloom added; 0 turns the stage off.",
+                             presets={"fast": 0.0, "balanced": 0.04, "reference": 0.04},
+                             lo=0.0, hi=10.0, type=float)
+    threshold: float = option("Radiance above which pixels bloom.", presets=1.0, lo=0.0,
+                              hi=1e4, type=float)
+
+
+@dataclass(frozen=True)
 class DisplaySettings(_Group):
-    """HDR to display: exposure, tone map, sRGB."""
+    """HDR to display: exposure, tone map, sRGB, anti-aliasing."""
     tonemap: str = option(
         "Tone map applied to `frame.color` (never to `frame.hdr`): `linear` clamps, `reinhard` "
         "is x/(1+x), `aces` is Narkowicz's fit of the ACES filmic curve.", presets="aces",
         choices=("linear", "reinhard", "aces"))
     exposure: float = option("Linear scale applied before the tone map.", presets=1.0,
                              lo=1e-6, hi=1e6, type=float)
+    aa: str = option("Anti-aliasing of `frame.color`: `fxaa`, `mlaa` (edge detection, blend "
+                     "weights from edge shapes, neighbourhood blend) or `none`.",
+                     presets={"fast": "fxaa", "balanced": "fxaa", "reference": "mlaa"},
+                     choices=("none", "fxaa", "mlaa"))
 
 
-_GROUPS = {"lighting": LightingSettings, "display": DisplaySettings}
-# Dotted user-facing key -> (group attribute, field name). Lighting and display knobs are
-# top-level keys (`specular`, `tonemap`), as the design contract names them.
+# group attribute -> (class, key prefix). Lighting and display knobs are top-level keys
+# (`specular`, `tonemap`, `aa`), as the design contract names them.
+_GROUPS = {"lighting": LightingSettings, "shadow": ShadowSettings, "sss": SkinSettings,
+           "bloom": BloomSettings, "display": DisplaySettings}
+_PREFIX = {"lighting": "", "shadow": "shadow.", "sss": "sss.", "bloom": "bloom.", "display": ""}
+# Dotted user-facing key -> (group attribute, field name).
 _KEYS: dict[str, tuple[str, str]] = {}
 for _group, _cls in _GROUPS.items():
     for _f in fields(_cls):
-        _KEYS[_f.name] = (_group, _f.name)
+        _KEYS[_PREFIX[_group] + _f.name] = (_group, _f.name)
 
 
 @dataclass(frozen=True)
@@ -125,6 +181,9 @@ class Settings:
     """
     preset: str = "balanced"
     lighting: LightingSettings = field(default_factory=LightingSettings)
+    shadow: ShadowSettings = field(default_factory=ShadowSettings)
+    sss: SkinSettings = field(default_factory=SkinSettings)
+    bloom: BloomSettings = field(default_factory=BloomSettings)
     display: DisplaySettings = field(default_factory=DisplaySettings)
     explicit: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
