@@ -79,7 +79,7 @@ class Renderer:
         return {"stages": stages, "cpu_ms": (time.perf_counter() - t0) * 1e3,
                 "gpu_ms": dict(self.pipeline.timers.last), "settings": settings.as_dict(),
                 "renderer": self.ctx.info["GL_RENDERER"], "lights": self.pipeline.gpu_scene.light_count,
-                "gpu_bytes": self.gpu_bytes}
+                "gpu_bytes": self.gpu_bytes, "targets": sorted(self.pipeline.textures)}
 
     @property
     def gpu_bytes(self) -> int:
