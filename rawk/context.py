@@ -82,6 +82,16 @@ class RawGL:
         attach(self.FRAMEBUFFER, attachment, texture_glo, level)
         bind(self.FRAMEBUFFER, 0)
 
+    def framebuffer_texture_layer(self, fbo_glo: int, attachment: int, texture_glo: int, layer: int,
+                                  level: int = 0) -> None:
+        """``glFramebufferTextureLayer``: attach one layer of an array texture."""
+        bind = self._fn("glBindFramebuffer", ctypes.c_uint, ctypes.c_uint)
+        attach = self._fn("glFramebufferTextureLayer", ctypes.c_uint, ctypes.c_uint, ctypes.c_uint,
+                          ctypes.c_int, ctypes.c_int)
+        bind(self.FRAMEBUFFER, fbo_glo)
+        attach(self.FRAMEBUFFER, attachment, texture_glo, level, layer)
+        bind(self.FRAMEBUFFER, 0)
+
     def gen_framebuffer(self) -> int:
         gen = self._fn("glGenFramebuffers", ctypes.c_int, ctypes.POINTER(ctypes.c_uint))
         out = ctypes.c_uint(0)

@@ -40,6 +40,15 @@ class DrawItem:
     power: float
     texture: moderngl.Texture
     kind: str
+    instance: object          # the MeshInstance (its version tells the shadow cache it moved)
+    sphere: np.ndarray        # world bounding sphere (cx, cy, cz, r)
+
+
+def bounding_sphere(geometry, model: np.ndarray) -> np.ndarray:
+    lo, hi = geometry.bounds
+    centre = model[:3, :3] @ ((lo + hi) / 2) + model[:3, 3]
+    scale = np.linalg.norm(model[:3, :3], axis=0).max()
+    return np.append(centre, np.linalg.norm(hi - lo) / 2 * scale)
 
 
 def pack_lights(lights) -> np.ndarray:
@@ -122,7 +131,8 @@ class GpuScene:
         if key == self._light_key:
             return
         self._light_key = key
-        data = pack_lights(lights)
+        # Shadowed lights are drawn by the shadow path, batch by batch with their cube maps.
+        data = pack_lights([l for l in lights if not l.shadows])
         self.light_count = len(data)
         if self.light_vbo is not None and self.light_vbo.size >= max(data.nbytes, 4):
             if data.nbytes:
@@ -161,9 +171,10 @@ class GpuScene:
                 tex = self._texture(material.texture)
                 if material.texture is not None:
                     used_tex.add(id(material.texture))
-                items.append(DrawItem(gm, inst.transform @ part.transform, tuple(material.albedo),
+                model = inst.transform @ part.transform
+                items.append(DrawItem(gm, model, tuple(material.albedo),
                                       tuple(material.specular_rgb), float(material.specular_power),
-                                      tex, material.kind))
+                                      tex, material.kind, inst, bounding_sphere(part.geometry, model)))
         for uid in [u for u in self.meshes if u not in used_meshes]:
             gm = self.meshes.pop(uid)
             for key in [k for k in self._vaos if k[1] == id(gm)]:

@@ -93,7 +93,17 @@ class FrameIO:
         self.programs = pipeline.programs
         self.gpu = pipeline.gpu_scene
         self.scene, self.settings, self.view = scene, settings, view
+        self.gl = pipeline.gl
+        self.stats: dict = {}          # stage-specific figures, merged into frame.stats
+        self._shared: dict = {}
         self._pipeline = pipeline
+
+    def share(self, name: str, value) -> None:
+        """Hand a non-texture result (the shadow batches) to later stages of this frame."""
+        self._shared[name] = value
+
+    def shared(self, name: str, default=None):
+        return self._shared.get(name, default)
 
     def has(self, slot: str) -> bool:
         return slot in self._pipeline.written
@@ -147,6 +157,7 @@ class Pipeline:
         self._fs_vaos: dict[int, moderngl.VertexArray] = {}
         self.written: set[str] = set()
         self.in_place: set[str] = set()
+        self.stats: dict = {}
         self.size = (0, 0)
         # What to bind when ours go away (a standalone context starts with none bound).
         self._outer = ctx.fbo or ctx.detect_framebuffer(0)
@@ -226,6 +237,11 @@ class Pipeline:
         return sum(FORMATS[t.format][2] * w * h for t, (w, h) in self._specs.values())
 
     # -- frame ----------------------------------------------------------------------------
+    @property
+    def nbytes(self) -> int:
+        """GPU bytes held: targets, scene buffers and stage-owned resources."""
+        return self.target_bytes + self.gpu_scene.nbytes + sum(s.nbytes for s in self.stages)
+
     def run(self, scene: Scene, settings: Settings, view: View) -> list[str]:
         """Execute the stages the scene needs; returns their names in order."""
         w, h = view.width, view.height
@@ -235,6 +251,9 @@ class Pipeline:
                                "GL_MAX_VIEWPORT_DIMS)")
         self.gpu_scene.sync(scene)
         active = [s for s in self.stages if s.needed(scene, settings)]
+        for stage in self.stages:
+            if stage not in active:
+                stage.release()
         wanted: dict[str, Target] = {}
         for stage in active:
             for slot, target in stage.writes(settings).items():
@@ -257,6 +276,7 @@ class Pipeline:
             self.written.update(writes)
         self.timers.end_frame()
         outer.use()
+        self.stats = io.stats
         return [s.name for s in active]
 
     def release(self) -> None:
@@ -271,6 +291,8 @@ class Pipeline:
         for vao in self._fs_vaos.values():
             vao.release()
         self._fs_vaos.clear()
+        for stage in self.stages:
+            stage.release()
         self.gpu_scene.release()
         self.programs.release()
         self.timers.release()

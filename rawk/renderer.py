@@ -76,14 +76,14 @@ class Renderer:
         settings = self.effective_settings(scene)
         view = self.view(scene, camera)
         stages = self.pipeline.run(scene, settings, view)
-        return {"stages": stages, "cpu_ms": (time.perf_counter() - t0) * 1e3,
+        return {**self.pipeline.stats, "stages": stages, "cpu_ms": (time.perf_counter() - t0) * 1e3,
                 "gpu_ms": dict(self.pipeline.timers.last), "settings": settings.as_dict(),
                 "renderer": self.ctx.info["GL_RENDERER"], "lights": self.pipeline.gpu_scene.light_count,
                 "gpu_bytes": self.gpu_bytes, "targets": sorted(self.pipeline.textures)}
 
     @property
     def gpu_bytes(self) -> int:
-        return self.pipeline.target_bytes + self.pipeline.gpu_scene.nbytes
+        return self.pipeline.nbytes
 
     def render(self, scene: Scene, camera: Camera | None = None) -> Frame:
         """Render ``scene`` and read colour, HDR radiance and depth back to numpy."""

@@ -2,8 +2,15 @@
 // Light-buffer accumulation (Engel 2008/2009), additive over all lights:
 //   RGB = sum Att N.L C,  A = sum lum(Att N.L (N.H)^n C)                  (o_light)
 //   with SPECULAR_RGB also RGB = sum Att N.L (N.H)^n C                     (o_specular)
+//   with SHADOWS each term is weighted by the light's ESM visibility.
 // ---------------------------------------------------------------------------------------
 #include "lighting.glsl"
+#if SHADOWS
+#include "shadow.glsl"
+uniform mat3 u_view_to_world;   // rotation part of the inverse view matrix
+uniform float u_bias;           // normal offset, in shadow-map texels at the receiver
+flat in vec2 g_shadow;          // (first layer, extent)
+#endif
 
 uniform sampler2D s_normal;   // xyz normal, w specular power
 uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
@@ -30,7 +37,16 @@ void main() {
     // fp16 storage leaves |n| off by up to ~3e-4, which (N.H)^n multiplies by n: renormalise.
     vec3 n = normalize(np.xyz);
     if (!light_terms(p, n, np.w, g_center, g_to_unit, t)) discard;
-    vec3 diffuse = t.diffuse * g_color;
+    float vis = 1.0;
+#if SHADOWS
+    // Normal offset against acne: texel footprint at distance r on a face centre is 2r/res.
+    vec3 lv = p - g_center;
+    vec3 offset = n * (u_bias * 2.0 * length(lv) / u_shadow_res);
+    vec3 l_world = u_view_to_world * (lv + offset);
+    vis = shadow_visibility(l_world, length(l_world) / g_shadow.y, int(g_shadow.x));
+    if (vis <= 0.0) discard;
+#endif
+    vec3 diffuse = vis * t.diffuse * g_color;
     o_light = vec4(diffuse, lum(diffuse * t.specular));
 #if SPECULAR_RGB
     o_specular = vec4(diffuse * t.specular, 0.0);

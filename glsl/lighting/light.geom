@@ -21,6 +21,10 @@ in vec3 v_color[];
 flat out vec3 g_center;
 flat out mat3 g_to_unit;
 flat out vec3 g_color;
+#if SHADOWS
+in vec2 v_shadow[];
+flat out vec2 g_shadow;
+#endif
 
 void emit_box(vec2 lo, vec2 hi) {
     vec2 corners[4] = vec2[](lo, vec2(hi.x, lo.y), vec2(lo.x, hi.y), hi);
@@ -28,6 +32,9 @@ void emit_box(vec2 lo, vec2 hi) {
         g_center = v_center[0];
         g_to_unit = v_to_unit[0];
         g_color = v_color[0];
+#if SHADOWS
+        g_shadow = v_shadow[0];
+#endif
         gl_Position = vec4(corners[i], 0.0, 1.0);
         EmitVertex();
     }

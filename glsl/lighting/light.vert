@@ -6,6 +6,10 @@ in vec3 in_axis_x;   // columns of R * diag(r): the ellipsoid's semi-axes in wor
 in vec3 in_axis_y;
 in vec3 in_axis_z;
 in vec3 in_color;    // colour * intensity
+#if SHADOWS
+in vec2 in_shadow;   // first array layer of the light's cube map, its extent
+out vec2 v_shadow;
+#endif
 
 out vec3 v_center;
 out mat3 v_axes;     // semi-axes in view space (unit sphere -> view)
@@ -17,4 +21,7 @@ void main() {
     v_axes = mat3(u_view) * mat3(in_axis_x, in_axis_y, in_axis_z);
     v_to_unit = inverse(v_axes);
     v_color = in_color;
+#if SHADOWS
+    v_shadow = in_shadow;
+#endif
 }

@@ -54,3 +54,12 @@ class Stage:
 
     def execute(self, io: "FrameIO") -> None:
         raise NotImplementedError
+
+    # Stages that own GPU resources besides their targets (the shadow-map pool) report
+    # them here; the pipeline calls release() when the stage is not needed or at close.
+    @property
+    def nbytes(self) -> int:
+        return 0
+
+    def release(self) -> None:
+        pass

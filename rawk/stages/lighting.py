@@ -8,6 +8,7 @@ from .base import Stage, Target
 
 
 class LightingStage(Stage):
+    """Unshadowed lights in one draw; shadowed lights in one draw per shadow batch."""
     name = "lighting"
 
     def reads(self, settings):
@@ -25,14 +26,37 @@ class LightingStage(Stage):
     def execute(self, io) -> None:
         s, view, ctx = io.settings, io.view, io.ctx
         rgb = s.specular == "rgb"
-        prog = io.programs.get("lighting/light.vert", "lighting/light.frag", "lighting/light.geom",
-                               defines={"SPECULAR_RGB": rgb,
-                                        "BOUNDS_FULLSCREEN": s.light_bounds == "fullscreen"})
         fbo = io.framebuffer(["light", "light.specular"] if rgb else ["light"])
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0)
-        if io.gpu.light_count == 0:
-            return
+        if io.gpu.light_count:
+            prog = self._program(io, shadows=False)
+            self._begin(io, prog, fbo)
+            io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
+        batches = io.shared("shadow.batches", [])
+        if batches:
+            prog = self._program(io, shadows=True)
+            pool = io.shared("shadow.pool")
+            for batch in batches:
+                if batch.prepare is not None:   # renders this batch's maps: state is theirs
+                    batch.prepare()
+                self._begin(io, prog, fbo)
+                pool.texture.use(2)             # units 0 and 1 are the G-buffer's
+                io.uniforms(prog, s_shadow=2, u_shadow_res=float(pool.resolution),
+                            u_esm_k=s.shadow.esm_k, u_bias=s.shadow.bias,
+                            u_view_to_world=view.view[:3, :3].T)
+                batch.vao(prog).render(moderngl.POINTS, vertices=batch.count)
+        ctx.disable(moderngl.BLEND)
+
+    def _program(self, io, shadows: bool) -> moderngl.Program:
+        s = io.settings
+        return io.programs.get("lighting/light.vert", "lighting/light.frag", "lighting/light.geom",
+                               defines={"SPECULAR_RGB": s.specular == "rgb", "SHADOWS": shadows,
+                                        "BOUNDS_FULLSCREEN": s.light_bounds == "fullscreen"})
+
+    def _begin(self, io, prog, fbo) -> None:
+        view, ctx = io.view, io.ctx
+        fbo.use()
         io.uniforms(prog, u_view=view.view, u_proj=view.proj, u_near=view.camera.near,
                     u_pixel=(2.0 / view.width, 2.0 / view.height),
                     u_viewport=(view.width, view.height), u_ray=view.ray)
@@ -40,5 +64,3 @@ class LightingStage(Stage):
         ctx.enable(moderngl.BLEND)
         ctx.blend_equation = moderngl.FUNC_ADD
         ctx.blend_func = moderngl.ONE, moderngl.ONE
-        io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
-        ctx.disable(moderngl.BLEND)

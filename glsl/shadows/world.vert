@@ -1,0 +1,5 @@
+// Object to world for the geometry-shader cube path (the GS does all six projections).
+uniform mat4 u_model;
+in vec3 in_position;
+out vec3 v_world;
+void main() { v_world = (u_model * vec4(in_position, 1.0)).xyz; }
