@@ -120,6 +120,10 @@ class RawGL:
     def end_timer(self) -> None:
         self._fn("glEndQuery", ctypes.c_uint)(self.TIME_ELAPSED)
 
+    def timestamp(self, q: int) -> None:
+        """``glQueryCounter(GL_TIMESTAMP)``: allowed while a time-elapsed query runs."""
+        self._fn("glQueryCounter", ctypes.c_uint, ctypes.c_uint)(q, 0x8E28)
+
     def query_ready(self, q: int) -> bool:
         out = ctypes.c_uint(0)
         self._fn("glGetQueryObjectuiv", ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_uint))(

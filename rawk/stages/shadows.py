@@ -18,7 +18,6 @@ from __future__ import annotations
 import json
 import os
 import statistics
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -319,7 +318,7 @@ def _cache_file() -> Path:
 
 
 def calibrated_path(io, stage: ShadowStage) -> str:
-    """The fastest path on this GPU: measured once with a ~40k-triangle sphere at the current
+    """The fastest path on this GPU: measured once with ~36k triangles on all faces at the current
     resolution, remembered per GL_RENDERER (and driver version) in the user's cache."""
     key = f"{io.ctx.info['GL_RENDERER']} | {io.ctx.info['GL_VERSION']}"
     path = _cache_file()
@@ -332,20 +331,27 @@ def calibrated_path(io, stage: ShadowStage) -> str:
     from ..gpu_scene import DrawItem, bounding_sphere   # the sphere is freed at the next sync
     from ..meshes import primitive
     from ..scene import PointLight
-    sphere = primitive("sphere", radius=0.5, segments=144)
-    model = np.eye(4)
-    item = DrawItem(io.gpu._mesh(sphere), model, (1, 1, 1), (0, 0, 0), 1.0, io.gpu.white, "opaque",
-                    None, bounding_sphere(sphere, model))
-    light = PointLight(position=(0.3, 0.2, 0.1), radius=2.0)
+    # Six spheres around the light, one per face, ~36k triangles in all.
+    sphere = primitive("sphere", radius=0.4, segments=96)
+    items = []
+    for axis in np.vstack([np.eye(3), -np.eye(3)]):
+        model = np.eye(4)
+        model[:3, 3] = 1.2 * axis
+        items.append(DrawItem(io.gpu._mesh(sphere), model, (1, 1, 1), (0, 0, 0), 1.0, io.gpu.white,
+                              "opaque", None, bounding_sphere(sphere, model)))
+    light = PointLight(position=(0.0, 0.0, 0.0), radius=2.0)
     timings = {}
+    q0, q1 = io.gl.gen_query(), io.gl.gen_query()
     for p in PATHS:
         samples = []
-        for _ in range(4):
-            t0 = time.perf_counter()
-            stage.render_map(io, p, light, stage.pool.slots[0], [item])
-            io.ctx.finish()   # wall time of a finished map: what the user waits for
-            samples.append(time.perf_counter() - t0)
-        timings[p] = statistics.median(samples[1:])
+        for _ in range(5):   # timestamps, since the stage's own elapsed-time query is running
+            io.gl.timestamp(q0)
+            stage.render_map(io, p, light, stage.pool.slots[0], items)
+            io.gl.timestamp(q1)
+            samples.append(io.gl.query_ns(q1) - io.gl.query_ns(q0))
+        timings[p] = statistics.median(samples[1:])   # the first one compiles the programs
+    io.gl.delete_query(q0)
+    io.gl.delete_query(q1)
     best = min(timings, key=timings.get)
     known[key] = best
     try:
