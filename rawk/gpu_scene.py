@@ -134,6 +134,9 @@ class GpuScene:
         # Shadowed lights are drawn by the shadow path, batch by batch with their cube maps.
         data = pack_lights([l for l in lights if not l.shadows])
         self.light_count = len(data)
+        if not len(data):          # no light: nothing held
+            self._release_light_vbo()
+            return
         if self.light_vbo is not None and self.light_vbo.size >= max(data.nbytes, 4):
             if data.nbytes:
                 self.light_vbo.write(data.tobytes())

@@ -47,7 +47,14 @@ def _umask() -> int:
 def write_all(outputs: dict[Path, np.ndarray]) -> None:
     """Encode every output first, then move each into place atomically; on any failure
     nothing new is left behind (files that existed before keep their old contents)."""
-    encoded = {Path(p): encode(Path(p), a) for p, a in outputs.items()}
+    write_files({Path(p): encode(Path(p), a) for p, a in outputs.items()})
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    write_files({Path(path): data})
+
+
+def write_files(encoded: dict[Path, bytes]) -> None:
     temps: list[tuple[str, Path]] = []
     mode_mask = _umask()
     try:
