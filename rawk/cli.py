@@ -12,6 +12,23 @@ from .errors import ContextError, RawkError, SceneError, SettingsError
 EXIT_SCENE, EXIT_SETTINGS, EXIT_GPU, EXIT_OTHER = 2, 3, 4, 1
 
 
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text}")
+    return value
+
+
+def _scene_arguments(p: argparse.ArgumentParser) -> None:
+    """What ``render`` and ``view`` share: the scene, the image size and the settings."""
+    p.add_argument("scene", nargs="?", help="scene JSON or a model file (default: the RawK demo)")
+    p.add_argument("--width", type=int, default=1280)
+    p.add_argument("--height", type=int, default=720)
+    p.add_argument("--preset", help="fast | balanced | reference")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one setting (repeatable); see the README's settings table")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="rawk", description="Light pre-pass deferred lighting, "
                                 "ellipsoidal shadows and screen-space skin (RawK) for Python.")
@@ -20,19 +37,39 @@ def _parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("render", help="render a scene headless (EGL) to PNG / HDR / depth")
-    r.add_argument("scene", nargs="?", help="scene JSON or a model file (default: the RawK demo)")
+    _scene_arguments(r)
     r.add_argument("-o", "--output", required=True, help="PNG file for the display colour")
-    r.add_argument("--width", type=int, default=1280)
-    r.add_argument("--height", type=int, default=720)
     r.add_argument("--hdr", help="linear radiance before post effects (.npy, or .exr with OpenEXR)")
     r.add_argument("--depth", help="linear view depth, inf where nothing was hit (.npy or .exr)")
-    r.add_argument("--preset", help="fast | balanced | reference")
-    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override one setting (repeatable); see the README's settings table")
+    r.add_argument("--reference", action="store_true",
+                   help="the exact shading model on the CPU (ray-cast visibility, no approximations)")
     r.add_argument("--gpu", type=int, help="EGL device index")
     r.add_argument("--stats", action="store_true", help="print the frame's stats as JSON")
 
-    sub.add_parser("info", help="GL vendor, renderer, version and limits")
+    v = sub.add_parser("view", help="open a window: orbit/fly camera, keys for every setting, "
+                       "GPU timings on screen (H: help)")
+    _scene_arguments(v)
+    v.add_argument("--frames", type=_positive, metavar="N",
+                   help="show N frames, then exit (the animation advances 1/60 s a frame)")
+    v.add_argument("--screenshot", metavar="PNG",
+                   help="where K / F12 save the window as shown (default rawk-NNNN.png); "
+                   "with --frames, the last frame is saved there")
+    v.add_argument("--no-overlay", action="store_true",
+                   help="start with the text overlay hidden (O shows it): screenshots are then "
+                   "exactly the rendered colour")
+
+    b = sub.add_parser("bench", help="GPU time per stage and error against the exact reference, "
+                       "for the presets and one-knob sweeps")
+    b.add_argument("scene", nargs="?", help="scene JSON or a model file (default: the RawK demo)")
+    b.add_argument("--width", type=_positive, default=320)
+    b.add_argument("--height", type=_positive, default=180)
+    b.add_argument("--frames", type=_positive, default=5, help="timed frames per configuration")
+    b.add_argument("--json", action="store_true", help="one JSON line per configuration")
+    b.add_argument("--plot", metavar="PNG", help="error against time, the Pareto front marked (matplotlib)")
+    b.add_argument("--no-reference", action="store_true", help="times only, no error columns")
+    b.add_argument("--gpu", type=int, help="EGL device index")
+
+    sub.add_parser("info", help="GL vendor, renderer, version, limits and the shadow path auto picks")
     return p
 
 
@@ -46,25 +83,34 @@ def _load_scene(path: str | None):
     return Scene.for_model(path)
 
 
+def _settings(args):
+    """The settings of ``--preset`` and ``--set`` (one parser for every command)."""
+    from .settings import Settings, parse_assignments
+    overrides = parse_assignments(args.set)
+    if args.preset:
+        overrides = {"preset": args.preset, **overrides}
+    return Settings.from_dict(overrides)
+
+
 def _render(args) -> int:
     import json
 
     from .outputs import write_all
     from .renderer import Renderer
-    from .settings import Settings, parse_assignments
 
-    overrides = parse_assignments(args.set)
-    if args.preset:
-        overrides = {"preset": args.preset, **overrides}
-    settings = Settings.from_dict(overrides)
+    settings = _settings(args)
     scene = _load_scene(args.scene)
     for name in ("output", "hdr", "depth"):   # fail on a bad suffix before rendering
         value = getattr(args, name)
         if value and Path(value).suffix.lower() not in {".png"} | ({".npy", ".exr"} if name != "output" else set()):
             raise RawkError(f"--{name if name != 'output' else 'output'} {value}: expected "
                             + (".png" if name == "output" else ".npy or .exr"))
-    with Renderer(args.width, args.height, settings=settings, gpu=args.gpu) as r:
-        frame = r.render(scene)
+    if args.reference:
+        from .reference import render_reference
+        frame = render_reference(scene, args.width, args.height, settings=settings)
+    else:
+        with Renderer(args.width, args.height, settings=settings, gpu=args.gpu) as r:
+            frame = r.render(scene)
     outputs = {Path(args.output): frame.color}
     if args.hdr:
         outputs[Path(args.hdr)] = frame.hdr
@@ -76,20 +122,58 @@ def _render(args) -> int:
     return 0
 
 
+def _view(args) -> int:
+    from .viewer import view
+    settings = _settings(args)
+    # No scene: the viewer opens the demo with its lights moving.
+    scene = None if args.scene is None else _load_scene(args.scene)
+    view(scene, settings, args.width, args.height, frames=args.frames,
+         screenshot=args.screenshot, overlay=not args.no_overlay)
+    return 0
+
+
+def _bench(args) -> int:
+    import json
+    import sys
+
+    from . import bench
+    scene = _load_scene(args.scene)
+    rows = []
+    for row in bench.run(scene, args.width, args.height, frames=args.frames,
+                         reference=not args.no_reference, gpu=args.gpu):
+        rows.append(row)
+        if args.json:
+            print(json.dumps(row), flush=True)
+    if not args.json:
+        print(f"{rows[0]['renderer']}, {args.width}x{args.height}; '*': on the Pareto front")
+        print(bench.table(rows))
+    if args.plot:
+        bench.plot(rows, args.plot)
+    sys.stdout.flush()
+    return 0
+
+
 def _info(args) -> int:
-    from .context import create_headless
-    ctx = create_headless()
-    for key in ("GL_VENDOR", "GL_RENDERER", "GL_VERSION", "GL_MAX_TEXTURE_SIZE",
-                "GL_MAX_VIEWPORT_DIMS", "GL_MAX_GEOMETRY_OUTPUT_VERTICES", "GL_MAX_DRAW_BUFFERS"):
-        print(f"{key}: {ctx.info.get(key)}")
-    ctx.release()
+    from .meshes import primitive
+    from .renderer import Renderer
+    from .scene import Camera, Material, PointLight, Scene
+    with Renderer(8, 8) as r:
+        for key in ("GL_VENDOR", "GL_RENDERER", "GL_VERSION", "GL_MAX_TEXTURE_SIZE",
+                    "GL_MAX_VIEWPORT_DIMS", "GL_MAX_ARRAY_TEXTURE_LAYERS",
+                    "GL_MAX_GEOMETRY_OUTPUT_VERTICES", "GL_MAX_DRAW_BUFFERS"):
+            print(f"{key}: {r.ctx.info.get(key)}")
+        # shadow.path=auto: calibrated on first use and remembered per GL_RENDERER.
+        probe = Scene(camera=Camera(position=(0, 2, 4), target=(0, 0, 0)))
+        probe.add_mesh(primitive("plane", size=[4, 4]), material=Material())
+        probe.add_light(PointLight(position=(0, 1, 0), radius=2, shadows=True))
+        print(f"shadow.path auto: {r.render(probe).stats['shadow_path']}")
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"render": _render, "info": _info}[args.command](args)
+        return {"render": _render, "view": _view, "bench": _bench, "info": _info}[args.command](args)
     except (RawkError, OSError) as e:
         if args.debug:
             raise

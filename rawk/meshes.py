@@ -352,6 +352,7 @@ def parts_from_trimesh(obj: trimesh.Trimesh | trimesh.Scene) -> list[Part]:
 # --------------------------------------------------------------------------- mesh files
 
 _file_cache: dict[Path, tuple[tuple[int, int], list[_Entry]]] = {}
+FILE_CACHE_ENTRIES = 64
 
 
 def load_mesh_file(path: str | Path) -> list[Part]:
@@ -378,6 +379,7 @@ def load_mesh_file(path: str | Path) -> list[Part]:
     key, stamp = path.resolve(), (st.st_mtime_ns, st.st_size)
     cached = _file_cache.get(key)
     if cached is not None and cached[0] == stamp:
+        _file_cache[key] = _file_cache.pop(key)   # most recently used last
         return _parts(cached[1])
     try:
         _precheck(path, ext)
@@ -392,6 +394,8 @@ def load_mesh_file(path: str | Path) -> list[Part]:
     except SceneError as e:
         raise SceneError(f"{shown}: {e}") from None
     _file_cache[key] = (stamp, entries)
+    while len(_file_cache) > FILE_CACHE_ENTRIES:   # a batch over thousands of files stays bounded
+        _file_cache.pop(next(iter(_file_cache)))
     return _parts(entries)
 
 
