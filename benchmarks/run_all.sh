@@ -14,9 +14,10 @@ info["date"] = datetime.date.today().isoformat()
 info["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
 print(json.dumps(info))
 PY
-python3 "$here/light_pass.py" --frames 30 --lights 400 1000 | tee "$out/light_pass.jsonl"
+python3 "$here/light_pass.py" --frames 20 --lights 400 1000 | tee "$out/light_pass.jsonl"
 python3 "$here/light_pass.py" --frames 10 --lights 1000 --width 1920 --height 1080 | tee -a "$out/light_pass.jsonl"
-python3 "$here/shadow_paths.py" --frames 12 | tee "$out/shadow_paths.jsonl"
-python3 "$here/trade.py" --width 320 --height 180 | tee "$out/trade.jsonl"
-for extra in "$here"/extra_*.py; do [ -e "$extra" ] && python3 "$extra" | tee "$out/$(basename "$extra" .py).jsonl"; done
+python3 "$here/shadow_paths.py" --frames 8 | tee "$out/shadow_paths.jsonl"
+python3 "$here/skin_post.py" --width 1920 --height 1080 --frames 15 | tee "$out/skin_post.jsonl"
 python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
+python3 "$here/trade.py" --width 320 --height 180 | tee "$out/trade.jsonl"
+python3 "$here/peer.py" --frames 10 | tee "$out/peer.txt"

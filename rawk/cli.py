@@ -45,6 +45,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="the exact shading model on the CPU (ray-cast visibility, no approximations)")
     r.add_argument("--gpu", type=int, help="EGL device index")
     r.add_argument("--stats", action="store_true", help="print the frame's stats as JSON")
+    r.add_argument("--strict-gl", action="store_true", help="check glGetError after every stage")
 
     v = sub.add_parser("view", help="open a window: orbit/fly camera, keys for every setting, "
                        "GPU timings on screen (H: help)")
@@ -109,7 +110,7 @@ def _render(args) -> int:
         from .reference import render_reference
         frame = render_reference(scene, args.width, args.height, settings=settings)
     else:
-        with Renderer(args.width, args.height, settings=settings, gpu=args.gpu) as r:
+        with Renderer(args.width, args.height, settings=settings, gpu=args.gpu, strict_gl=args.strict_gl) as r:
             frame = r.render(scene)
     outputs = {Path(args.output): frame.color}
     if args.hdr:

@@ -40,6 +40,7 @@ class DrawItem:
     power: float
     texture: moderngl.Texture
     kind: str
+    opacity: float
     instance: object          # the MeshInstance (its version tells the shadow cache it moved)
     sphere: np.ndarray        # world bounding sphere (cx, cy, cz, r)
 
@@ -177,7 +178,8 @@ class GpuScene:
                 model = inst.transform @ part.transform
                 items.append(DrawItem(gm, model, tuple(material.albedo),
                                       tuple(material.specular_rgb), float(material.specular_power),
-                                      tex, material.kind, inst, bounding_sphere(part.geometry, model)))
+                                      tex, material.kind, float(material.opacity), inst,
+                                      bounding_sphere(part.geometry, model)))
         for uid in [u for u in self.meshes if u not in used_meshes]:
             gm = self.meshes.pop(uid)
             for key in [k for k in self._vaos if k[1] == id(gm)]:

@@ -1,6 +1,7 @@
 """Assembles the stages a scene needs, owns their targets and times each one on the GPU."""
 from __future__ import annotations
 
+import ctypes
 from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -15,10 +16,16 @@ from .gpu_scene import GpuScene
 from .scene import Camera, Scene
 from .settings import Settings
 from .shaders import ProgramCache
-from .stages.base import FORMATS, Stage, Target
+from .stages.base import FORMATS, OVER, Stage, Target
 
 
 BACK = "#back"   # suffix of the second texture of a slot that a stage updates in place
+
+# Depth-stencil targets: moderngl allocates depth textures only as DEPTH_COMPONENT24 and its
+# clears leave the stencil alone, so the storage is re-specified and the stencil cleared by
+# raw GL through RawGL's loader.
+GL_TEXTURE_2D, GL_DEPTH24_STENCIL8, GL_DEPTH_STENCIL, GL_UNSIGNED_INT_24_8 = 0x0DE1, 0x88F0, 0x84F9, 0x84FA
+GL_STENCIL, GL_STENCIL_ATTACHMENT = 0x1802, 0x8D20
 
 
 class GpuTimers:
@@ -109,9 +116,18 @@ class FrameIO:
         return slot in self._pipeline.written
 
     def texture(self, slot: str) -> moderngl.Texture:
-        if slot not in self._pipeline.written:
+        """A slot written this frame, or one the running stage writes (a multi-pass stage
+        reads what its earlier passes drew)."""
+        p = self._pipeline
+        if slot not in p.written and slot not in p.running:
             raise KeyError(f"slot {slot!r} was not written this frame")
-        return self._pipeline.textures[slot]
+        return p.textures[slot]
+
+    def clear_stencil(self, value: int = 0) -> None:
+        """Clear the stencil of the bound framebuffer (moderngl's clear leaves it)."""
+        self.gl._fn("glStencilMask", ctypes.c_uint)(0xFF)
+        self.gl._fn("glClearBufferiv", ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int))(
+            GL_STENCIL, 0, ctypes.byref(ctypes.c_int(value)))
 
     def framebuffer(self, colors: Sequence[str], depth: str | None = None) -> moderngl.Framebuffer:
         """A framebuffer over these slots. A slot the stage both reads and writes is drawn
@@ -145,8 +161,10 @@ class FrameIO:
 
 
 class Pipeline:
-    def __init__(self, ctx: moderngl.Context, stages: Sequence[Stage], gl: RawGL) -> None:
+    def __init__(self, ctx: moderngl.Context, stages: Sequence[Stage], gl: RawGL,
+                 strict_gl: bool = False) -> None:
         self.ctx, self.gl = ctx, gl
+        self.strict_gl = strict_gl   # glGetError after every stage (a sync point: debugging)
         self.stages = list(stages)
         self.programs = ProgramCache(ctx)
         self.gpu_scene = GpuScene(ctx)
@@ -157,6 +175,8 @@ class Pipeline:
         self._fs_vaos: dict[int, moderngl.VertexArray] = {}
         self.written: set[str] = set()
         self.in_place: set[str] = set()
+        self.running: frozenset[str] = frozenset()   # slots the executing stage writes
+        self._stencil: set[int] = set()              # glo of depth-stencil textures
         self.stats: dict = {}
         self.size = (0, 0)
         # What to bind when ours go away (a standalone context starts with none bound).
@@ -195,6 +215,8 @@ class Pipeline:
             try:
                 if target.is_depth:
                     tex = self.ctx.depth_texture((w, h))
+                    if target.format == "depth24s8":
+                        self._add_stencil(tex)
                 else:
                     fmt = {"internal_format": 0x8C43} if target.format == "srgba8" else {}
                     tex = self.ctx.texture((w, h), comps, dtype=dtype, **fmt)
@@ -207,11 +229,20 @@ class Pipeline:
             self.textures[slot] = tex
             self._specs[slot] = (target, (w, h))
 
+    def _add_stencil(self, tex: moderngl.Texture) -> None:
+        tex.use(0)   # binds it to unit 0's GL_TEXTURE_2D for the raw call
+        self.gl._fn("glTexImage2D", ctypes.c_uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                    ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p)(
+            GL_TEXTURE_2D, 0, GL_DEPTH24_STENCIL8, tex.width, tex.height, 0, GL_DEPTH_STENCIL,
+            GL_UNSIGNED_INT_24_8, None)
+        self._stencil.add(tex.glo)
+
     def _free(self, slot: str) -> None:
         tex = self.textures.pop(slot, None)
         self._specs.pop(slot, None)
         if tex is None:
             return
+        self._stencil.discard(tex.glo)
         for key in [k for k in self._fbos if tex.glo in k[0] or tex.glo == k[1]]:
             self._fbos.pop(key).release()
         tex.release()
@@ -222,6 +253,10 @@ class Pipeline:
         fbo = self._fbos.get(key)
         if fbo is None:
             fbo = self.ctx.framebuffer(list(colors), depth)
+            if depth is not None and depth.glo in self._stencil:
+                bound = self.ctx.fbo or self._outer
+                self.gl.framebuffer_texture(fbo.glo, GL_STENCIL_ATTACHMENT, depth.glo)
+                bound.use()   # framebuffer_texture leaves framebuffer 0 bound
             self._fbos[key] = fbo
         return fbo
 
@@ -237,6 +272,11 @@ class Pipeline:
         return sum(FORMATS[t.format][2] * w * h for t, (w, h) in self._specs.values())
 
     # -- frame ----------------------------------------------------------------------------
+    def check_gl(self, where: str) -> None:
+        error = self.ctx.error
+        if error != "GL_NO_ERROR":
+            raise ContextError(f"{error} raised by the {where} stage (strict GL checking)")
+
     @property
     def nbytes(self) -> int:
         """GPU bytes held: targets, scene buffers and stage-owned resources."""
@@ -257,6 +297,8 @@ class Pipeline:
         wanted: dict[str, Target] = {}
         for stage in active:
             for slot, target in stage.writes(settings).items():
+                if target is OVER:
+                    continue
                 wanted[slot] = target
                 if slot in stage.reads(settings):
                     wanted[slot + BACK] = target
@@ -268,8 +310,12 @@ class Pipeline:
         for stage in active:
             writes = stage.writes(settings)
             self.in_place = {s for s in writes if s in stage.reads(settings) and s in self.written}
+            self.running = frozenset(writes)
             with self.timers.time(stage.name):
                 stage.execute(io)
+            if self.strict_gl:
+                self.check_gl(stage.name)
+            self.running = frozenset()
             for slot in self.in_place:   # the new contents become the slot's
                 self.textures[slot], self.textures[slot + BACK] = self.textures[slot + BACK], self.textures[slot]
             self.in_place = set()

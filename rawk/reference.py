@@ -8,8 +8,10 @@ visibility by a ray cast from the surface to each shadowed light's centre.
 
 Not (yet) modelled:
 
-* ``kind == "transparent"`` parts are left out entirely: they neither show nor cast
-  shadows (a later issue).
+* Blended parts (``kind == "transparent"``) are composited exactly, per pixel and back to
+  front, over the opaque surface (up to ``MAX_LAYERS`` layers a pixel), like the GPU's
+  ``transparency=sorted`` would if it sorted per pixel; as on the GPU they receive shadows
+  but cast none, and write no depth.
 * ``kind == "skin"`` is shaded as opaque: the SSSSS blur of its diffuse term is not applied
   (the hook is marked in :func:`_shade`; a later issue).
 * Textures are sampled bilinearly at full resolution; the GPU's trilinear mipmaps differ
@@ -53,6 +55,7 @@ _LEAF = 4             # triangles per leaf box of the numpy caster (few: a big t
 _FANOUT = 8           # boxes per parent box
 _TILE = 32            # lights are culled per tile of _TILE × _TILE pixels
 _BATCH = 1 << 20      # elements per vectorised batch (ray × box, ray × triangle, light × pixel)
+MAX_LAYERS = 16       # blended layers composited per pixel
 
 
 # --------------------------------------------------------------------------- ray casting
@@ -211,13 +214,14 @@ class _Triangles:
     materials: list[Material]
 
     @classmethod
-    def of(cls, scene: Scene) -> _Triangles | None:
+    def of(cls, scene: Scene, blended: bool = False) -> _Triangles | None:
+        """The opaque (and skin) triangles, or with ``blended`` the transparent ones."""
         rows: list[tuple] = []
         materials: list[Material] = []
         for instance in scene.meshes:
             for part, material in zip(instance.parts, instance.part_materials()):
-                if material.kind == "transparent":
-                    continue                    # not modelled yet (module docstring)
+                if (material.kind == "transparent") != blended:
+                    continue
                 g = part.geometry
                 m = instance.transform @ part.transform
                 idx = g.indices.astype(np.int64)
@@ -412,6 +416,38 @@ def _shade(scene: Scene, s: _Surface, tiles: np.ndarray, caster: _Caster,
     return np.asarray(scene.ambient) * s.albedo + diffuse + light_specular * s.specular
 
 
+class _NoCaster:
+    """Shadow rays of a scene with no opaque triangle: nothing blocks them."""
+
+    def first_hit(self, origins, dirs, t_min, t_max):
+        return _empty_hits(len(origins))
+
+
+def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, eye: np.ndarray,
+                       dirs: np.ndarray, t_opaque: np.ndarray, near: float, tiles: np.ndarray,
+                       hdr: np.ndarray, offset: float) -> None:
+    """Peel the blended layers in front of the opaque surface, nearest first, then composite
+    them back to front: colour = opacity·lit + (1 − opacity)·behind."""
+    gcaster = _caster(glass.v0, glass.e1, glass.e2, glass.scale())
+    t_min = np.full(len(dirs), near)
+    active = np.arange(len(dirs))
+    layers = []
+    for _ in range(MAX_LAYERS):
+        k, t, u, v = gcaster.first_hit(np.broadcast_to(eye, (len(active), 3)), dirs[active],
+                                       t_min[active], t_opaque[active])
+        found = k >= 0
+        if not found.any():
+            break
+        idx, k, t = active[found], k[found], t[found]
+        surface = _Surface.at(glass, k, u[found], v[found], eye + t[:, None] * dirs[idx], eye)
+        opacity = np.array([m.opacity for m in glass.materials])[glass.material[k]]
+        layers.append((idx, _shade(scene, surface, tiles[idx], shadows, offset), opacity))
+        t_min[idx] = np.nextafter(t, np.inf) * (1 + 1e-12)     # past this layer
+        active = idx
+    for idx, lit, opacity in reversed(layers):                  # farthest layer first
+        hdr[idx] = opacity[:, None] * lit + (1 - opacity[:, None]) * hdr[idx]
+
+
 # --------------------------------------------------------------------------- frame
 
 
@@ -445,7 +481,7 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
     The camera defaults to ``scene.camera`` or ``scene.frame_camera()``; ``settings``
     (default ``Settings()``, with the scene's settings layered under its explicit keys)
     supply only ``exposure`` and ``tonemap`` for ``frame.color``: nothing here is
-    approximated. Transparent parts are left out and skin is shaded as opaque (see the
+    approximated. Blended parts are composited per pixel; skin is shaded as opaque (see the
     module docstring). ``frame.hdr`` is the radiance, ``frame.depth`` the linear view depth
     (inf where no surface lies within [near, far]).
     """
@@ -459,19 +495,22 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
     hdr = np.tile(np.asarray(scene.background, np.float64), (width * height, 1))
     depth = np.full(width * height, np.inf)
 
-    tris = _Triangles.of(scene)
+    tris, glass = _Triangles.of(scene), _Triangles.of(scene, blended=True)
     caster = None
+    origins = np.broadcast_to(eye, dirs.shape)
+    row, col = np.divmod(np.arange(width * height), width)
+    tiles = row // _TILE * (width // _TILE + 1) + col // _TILE
+    scale = max(t.scale() for t in (tris, glass) if t is not None) if (tris or glass) else 1.0
     if tris is not None:
-        scale = tris.scale()
         caster = _caster(tris.v0, tris.e1, tris.e2, scale)
-        origins = np.broadcast_to(eye, dirs.shape)
         k, t, u, v = caster.first_hit(origins, dirs, camera.near, camera.far)
         hit = np.flatnonzero(k >= 0)
         surface = _Surface.at(tris, k[hit], u[hit], v[hit], eye + t[hit, None] * dirs[hit], eye)
-        row, col = np.divmod(hit, width)
-        tiles = row // _TILE * (width // _TILE + 1) + col // _TILE
-        hdr[hit] = _shade(scene, surface, tiles, caster, SHADOW_OFFSET * scale)
+        hdr[hit] = _shade(scene, surface, tiles[hit], caster, SHADOW_OFFSET * scale)
         depth[hit] = t[hit]
+    if glass is not None:
+        _composite_blended(scene, glass, caster or _NoCaster(), eye, dirs, np.minimum(depth, camera.far),
+                           camera.near, tiles, hdr, SHADOW_OFFSET * scale)
 
     assert np.isfinite(hdr).all(), "rawk.reference produced a non-finite radiance (a bug)"
     hdr = hdr.reshape(height, width, 3)

@@ -45,14 +45,14 @@ class Renderer:
 
     def __init__(self, width: int = 1280, height: int = 720, settings: Settings | None = None,
                  gpu: int | None = None, ctx: moderngl.Context | None = None,
-                 gl: RawGL | None = None) -> None:
+                 gl: RawGL | None = None, strict_gl: bool = False) -> None:
         if settings is not None and not isinstance(settings, Settings):
             raise SettingsError(f"settings: expected rawk.Settings, got {type(settings).__name__}")
         self.settings = settings or Settings()
         self._own_ctx = ctx is None
         self.ctx = ctx or create_headless(gpu)
         # Raw GL entry points come from EGL unless the caller's context has its own loader.
-        self.pipeline = Pipeline(self.ctx, default_stages(), gl or RawGL())
+        self.pipeline = Pipeline(self.ctx, default_stages(), gl or RawGL(), strict_gl=strict_gl)
         self.resize(width, height)
 
     def resize(self, width: int, height: int) -> None:

@@ -90,6 +90,11 @@ class LightingSettings(_Group):
         "How a light is rasterised: `gs` is the screen box of its ellipsoid built in a geometry "
         "shader (full screen when the camera is inside); `fullscreen` shades every pixel for "
         "every light (the unbounded comparison).", presets="gs", choices=("gs", "fullscreen"))
+    transparency: str = option(
+        "Blended (`kind: transparent`) objects, lit forward by the exact model: `sorted` draws "
+        "them back to front by distance to the camera; `wboit` is weighted blended "
+        "order-independent transparency (McGuire & Bavoil 2013), for scenes sorting fails.",
+        presets="sorted", choices=("sorted", "wboit"))
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,8 @@ def render(gl_ctx):
     def _render(scene, width=32, height=32, camera=None, **settings):
         assert gl_ctx.error == "GL_NO_ERROR"
         overrides = {k.replace("__", "."): v for k, v in settings.items()}
-        r = rawk.Renderer(width, height, settings=rawk.Settings.from_dict(overrides), ctx=gl_ctx)
+        r = rawk.Renderer(width, height, settings=rawk.Settings.from_dict(overrides), ctx=gl_ctx,
+                          strict_gl=True)
         renderers.append(r)
         frame = r.render(scene, camera)
         assert gl_ctx.error == "GL_NO_ERROR"

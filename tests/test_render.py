@@ -190,7 +190,7 @@ def test_display_is_srgb_of_hdr_with_linear_tonemap(render):
 def test_stats_name_every_stage_with_a_time(render):
     scene = plane_scene(ANGLED)
     scene.add_light(rawk.PointLight(position=(0, 1, 0), radius=2))
-    stats = render(scene, 16, 16).stats
+    stats = render(scene, 16, 16, aa="none", **{"bloom.strength": 0.0}).stats
     assert stats["stages"] == ["geometry", "lighting", "resolve", "display"]
     assert set(stats["gpu_ms"]) == set(stats["stages"])
     assert all(v >= 0 for v in stats["gpu_ms"].values())

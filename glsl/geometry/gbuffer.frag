@@ -1,10 +1,12 @@
 // ---------------------------------------------------------------------------------------
 // Light pre-pass G-buffer (Engel 2008): normal + specular power, linear depth, and the
-// material colours the resolve pass needs (albedo for ambient + diffuse, specular colour).
+// material colours the resolve pass needs (albedo for ambient + diffuse, specular colour),
+// and the material id (geometry.py MATERIAL_ID) for passes that select pixels by material.
 // ---------------------------------------------------------------------------------------
 uniform vec3 u_albedo;
 uniform vec3 u_specular;
 uniform float u_power;
+uniform float u_material;     // material id, exact in the fp16 target
 uniform bool u_mirrored;      // the model matrix flips handedness, and with it the winding
 uniform sampler2D s_albedo;   // sRGB8_ALPHA8: the hardware decodes to linear
 
@@ -14,7 +16,7 @@ in vec2 v_uv;
 in vec3 v_color;
 
 layout(location = 0) out vec4 o_normal;    // xyz view-space normal, w specular power
-layout(location = 1) out vec4 o_albedo;    // rgb linear albedo
+layout(location = 1) out vec4 o_albedo;    // rgb linear albedo, a material id
 layout(location = 2) out vec4 o_specular;  // rgb specular colour
 layout(location = 3) out float o_depth;    // linear view depth (> 0; 0 = nothing hit)
 
@@ -26,7 +28,9 @@ void main() {
     // Two-sided: imported models are not reliably closed, so a back face shows its back.
     if (gl_FrontFacing == u_mirrored) n = -n;
     o_normal = vec4(n, u_power);
-    o_albedo = vec4(u_albedo * v_color * texture(s_albedo, v_uv).rgb, 1.0);
+    o_albedo = vec4(u_albedo * v_color * texture(s_albedo, v_uv).rgb, u_material);
     o_specular = vec4(u_specular, 1.0);
-    o_depth = -v_position.z;
+    // 1/w from the rasteriser is the view depth of a perspective projection, exact to fp32;
+    // interpolating -v_position.z over a kilometre-wide triangle is off by ~2e-4.
+    o_depth = 1.0 / gl_FragCoord.w;
 }

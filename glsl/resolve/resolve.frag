@@ -1,10 +1,11 @@
 // ---------------------------------------------------------------------------------------
-// Ambient + resolve (Engel 2008): radiance = A a + L_rgb a + spec s. With
-// SPECULAR_RGB the specular sum was accumulated exactly; otherwise its colour is rebuilt
-// from the diffuse chromaticity: spec = L_rgb / (lum(L_rgb) + eps) * L_a  (Engel, "Light
-// Pre-Pass: More Blood", 2008), eps = 1e-4 as DESIGN.md fixes it.
+// Ambient + resolve (Engel 2008): radiance = A a + L_rgb a + spec s, the specular term as
+// include/specular.glsl rebuilds it from the light buffer.
 // ---------------------------------------------------------------------------------------
 #include "common.glsl"
+#if HAS_LIGHT
+#include "specular.glsl"
+#endif
 
 uniform sampler2D s_albedo;
 uniform sampler2D s_specular;
@@ -12,13 +13,8 @@ uniform sampler2D s_depth;
 #if HAS_LIGHT
 uniform sampler2D s_light;
 #endif
-#if HAS_LIGHT && SPECULAR_RGB
-uniform sampler2D s_light_specular;
-#endif
 uniform vec3 u_ambient;
 uniform vec3 u_background;
-
-const float CHROMA_EPS = 1e-4;
 
 out vec4 o_color;
 
@@ -33,12 +29,7 @@ void main() {
 #if HAS_LIGHT
     vec3 s = texelFetch(s_specular, texel, 0).rgb;
     vec4 light = texelFetch(s_light, texel, 0);
-#if SPECULAR_RGB
-    vec3 spec = texelFetch(s_light_specular, texel, 0).rgb;
-#else
-    vec3 spec = light.rgb / (lum(light.rgb) + CHROMA_EPS) * light.a;
-#endif
-    radiance += light.rgb * albedo + spec * s;
+    radiance += light.rgb * albedo + light_specular(light, texel) * s;
 #endif
     o_color = vec4(radiance, 1.0);
 }

@@ -1,15 +1,20 @@
 """The render stages, in the order the pipeline runs them."""
+from .aa import AntiAliasStage
 from .base import Stage, Target
+from .bloom import BloomStage
 from .display import DisplayStage
 from .geometry import GeometryStage
 from .lighting import LightingStage
 from .resolve import ResolveStage
 from .shadows import ShadowStage
+from .skin import SkinStage
+from .transparent import TransparentStage
 
 
 def default_stages() -> list[Stage]:
-    return [GeometryStage(), ShadowStage(), LightingStage(), ResolveStage(), DisplayStage()]
+    return [GeometryStage(), ShadowStage(), LightingStage(), ResolveStage(), SkinStage(),
+            TransparentStage(), BloomStage(), DisplayStage(), AntiAliasStage()]
 
 
 __all__ = ["Stage", "Target", "default_stages", "GeometryStage", "ShadowStage", "LightingStage",
-           "ResolveStage", "DisplayStage"]
+           "ResolveStage", "SkinStage", "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]

@@ -23,6 +23,7 @@ FORMATS: dict[str, tuple[int, str, int]] = {
     "rgba32f": (4, "f4", 16),
     "r32f": (1, "f4", 4),
     "depth24": (1, "depth", 4),
+    "depth24s8": (1, "depth", 4),   # depth + an 8-bit stencil (material ids, RawK)
 }
 
 
@@ -36,6 +37,11 @@ class Target:
     @property
     def is_depth(self) -> bool:
         return self.format.startswith("depth")
+
+
+# A stage that draws over an existing slot (blending onto it) declares it with OVER: the
+# pipeline allocates nothing for it and the slot keeps its texture.
+OVER = None
 
 
 class Stage:

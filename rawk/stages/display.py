@@ -1,4 +1,5 @@
-"""Display: exposure, tone map and sRGB from ``hdr`` into the 8-bit ``color`` target."""
+"""Display: exposure, tone map and sRGB into the 8-bit ``color`` target, from ``post`` (the
+radiance after post effects) when a post effect wrote it, else from ``hdr``."""
 from __future__ import annotations
 
 from .base import Stage, Target
@@ -10,7 +11,7 @@ class DisplayStage(Stage):
     name = "display"
 
     def reads(self, settings):
-        return ("hdr",)
+        return ("hdr", "post")
 
     def writes(self, settings):
         return {"color": Target("rgba8")}
@@ -18,7 +19,7 @@ class DisplayStage(Stage):
     def execute(self, io) -> None:
         prog = io.programs.get("fullscreen.vert", "display/tonemap.frag",
                                defines={"TONEMAP": TONEMAPS[io.settings.tonemap]})
-        io.bind(prog, s_hdr="hdr")
+        io.bind(prog, s_hdr="post" if io.has("post") else "hdr")
         io.uniforms(prog, u_exposure=io.settings.exposure)
         io.framebuffer(["color"]).use()
         io.fullscreen(prog)

@@ -4,6 +4,12 @@ from __future__ import annotations
 from .base import Stage, Target
 
 
+def radiance_target(settings) -> Target:
+    """Format of radiance targets (``hdr`` and what the skin and bloom stages derive from
+    it): the light buffer's precision, fp32 when the user asked for fp32."""
+    return Target("rgba32f" if settings.light_buffer == "rgba32f" else "rgba16f")
+
+
 class ResolveStage(Stage):
     name = "resolve"
 
@@ -11,8 +17,7 @@ class ResolveStage(Stage):
         return ("gbuffer.albedo", "gbuffer.specular", "depth", "light", "light.specular")
 
     def writes(self, settings):
-        # Radiance keeps the light buffer's precision: fp32 when the user asked for fp32.
-        return {"hdr": Target("rgba32f" if settings.light_buffer == "rgba32f" else "rgba16f")}
+        return {"hdr": radiance_target(settings)}
 
     def execute(self, io) -> None:
         has_light = io.has("light")

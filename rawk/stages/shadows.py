@@ -284,6 +284,9 @@ class ShadowStage(Stage):
                              (lambda prog, n=n: self._vao(prog, n, io.ctx))))
         io.share("shadow.batches", out)
         io.share("shadow.pool", pool)
+        # After the light pass the last batch's maps are the resident ones (forward passes).
+        last = batches[-1] if batches else []
+        io.share("shadow.layers", {id(lights[i]): 6 * by_light[id(lights[i])].index for i in last})
         io.stats.update(shadow_maps_rendered=stats["rendered"], shadow_cache_bytes=pool.nbytes,
                         shadow_cache_resident=sum(sl.light_id >= 0 for sl in pool.slots),
                         shadow_cache_evictions=stats["evictions"], shadow_path=path,
@@ -338,7 +341,7 @@ def calibrated_path(io, stage: ShadowStage) -> str:
         model = np.eye(4)
         model[:3, 3] = 1.2 * axis
         items.append(DrawItem(io.gpu._mesh(sphere), model, (1, 1, 1), (0, 0, 0), 1.0, io.gpu.white,
-                              "opaque", None, bounding_sphere(sphere, model)))
+                              "opaque", 1.0, None, bounding_sphere(sphere, model)))
     light = PointLight(position=(0.0, 0.0, 0.0), radius=2.0)
     timings = {}
     q0, q1 = io.gl.gen_query(), io.gl.gen_query()

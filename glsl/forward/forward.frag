@@ -1,0 +1,71 @@
+// ---------------------------------------------------------------------------------------
+// Forward lighting of blended objects by the exact model of DESIGN.md (RGB specular, every
+// light of the object's list, ESM shadows where the light has a map). Deferred lighting
+// cannot light what is not in the depth buffer (Engel, FMX 2011: "a separate lighting path
+// for blended objects, or order-independent transparency").
+//   WBOIT 0: o_color = (lit, opacity), blended over what is behind in back-to-front order.
+//   WBOIT 1: weighted blended OIT (McGuire & Bavoil, "Weighted Blended Order-Independent
+//            Transparency", JCGT 2(2), 2013), with GL 3.3's single blend function:
+//            target 0 = (sum c a w, prod (1 - a)), target 1 = (sum a w).
+// ---------------------------------------------------------------------------------------
+#include "lighting.glsl"
+#include "shadow.glsl"
+
+uniform vec3 u_albedo;
+uniform vec3 u_specular;
+uniform float u_power;
+uniform float u_opacity;
+uniform bool u_mirrored;
+uniform vec3 u_ambient;
+uniform sampler2D s_albedo;
+uniform sampler2D s_lights;   // RGBA32F, 5 texels a light (see transparent.py)
+uniform int u_first;
+uniform int u_count;
+uniform float u_bias;
+
+in vec3 v_position;
+in vec3 v_normal;
+in vec2 v_uv;
+in vec3 v_color;
+in float v_depth;
+
+layout(location = 0) out vec4 o_color;
+#if WBOIT
+layout(location = 1) out vec4 o_weight;
+#endif
+
+void main() {
+    vec3 n = v_normal;
+    float len = length(n);
+    n = len > 1e-12 ? n / len : normalize(cross(dFdx(v_position), dFdy(v_position)));
+    if (gl_FrontFacing == u_mirrored) n = -n;
+    vec3 albedo = u_albedo * v_color * texture(s_albedo, v_uv).rgb;
+    vec3 p = v_position;
+    vec3 lit = u_ambient * albedo;
+    for (int i = u_first; i < u_first + u_count; ++i) {
+        vec4 t0 = texelFetch(s_lights, ivec2(0, i), 0);   // centre (eye-relative), extent
+        mat3 to_unit = mat3(texelFetch(s_lights, ivec2(1, i), 0).xyz,
+                            texelFetch(s_lights, ivec2(2, i), 0).xyz,
+                            texelFetch(s_lights, ivec2(3, i), 0).xyz);
+        vec4 t4 = texelFetch(s_lights, ivec2(4, i), 0);   // colour * intensity, first layer or -1
+        LightTerms t;
+        if (!light_terms(p, n, u_power, t0.xyz, to_unit, t)) continue;
+        float vis = 1.0;
+        if (t4.w >= 0.0) {
+            vec3 lv = p - t0.xyz;
+            vec3 l = lv + n * (u_bias * 2.0 * length(lv) / u_shadow_res);
+            vis = shadow_visibility(l, length(l) / t0.w, int(t4.w));
+        }
+        lit += vis * t.diffuse * t4.rgb * (albedo + t.specular * u_specular);
+    }
+#if WBOIT
+    float a = u_opacity;
+    // Weight (McGuire & Bavoil 2013, eq. 7 family): nearer and more opaque surfaces count
+    // more; the clamp keeps the fp16 sums finite.
+    float w = a * clamp(0.03 / (1e-5 + pow(v_depth / 200.0, 4.0)), 1e-2, 3e3);
+    o_color = vec4(lit * a * w, a);
+    o_weight = vec4(a * w, 0.0, 0.0, a);
+#else
+    o_color = vec4(lit, u_opacity);
+#endif
+}

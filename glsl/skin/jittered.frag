@@ -1,0 +1,54 @@
+// ---------------------------------------------------------------------------------------
+// Jittered screen-space subsurface scattering, one pass (RawK: Engel, FMX 2011, after
+// Hable, Borshukov, Hejl, "Fast Skin Shading", ShaderX7 ch. 2.4, 2009): a disc of jittered
+// taps, one direct, a mid ring and a wide ring, with per-channel weights so red scatters
+// farthest (the tables and their derivation are in rawk/stages/skin.py). Hable blurs in
+// texture space; here, as in RawK, the taps are laid on the screen, but in metres on the
+// skin (not Engel's tuned step ssLevel * width * pixelSize / (depth + correction * min(
+// |d depth|, maxdd))), stretched to pixels by depth and its gradient and guarded per tap
+// (include/sss.glsl, Jimenez et al. 2009). Taps off skin, off the tangent plane or off
+// screen carry no weight and the sum is renormalised per channel by the weight that did
+// count, so a uniformly lit patch stays as it is. Specular and ambient are added in the
+// same pass.
+// ---------------------------------------------------------------------------------------
+#include "sss.glsl"
+#include "specular.glsl"
+
+uniform sampler2D s_diffuse;   // skin irradiance, rgb premultiplied by the skin mask in a
+uniform sampler2D s_albedo;
+uniform sampler2D s_specular;
+uniform sampler2D s_light;
+uniform vec3 u_ambient;
+uniform vec2 u_offsets[TAPS];  // tap positions in Hable's units
+uniform vec3 u_weights[TAPS];  // per-channel tap weights
+uniform float u_unit;          // metres on the skin per tap unit
+
+out vec4 o_color;
+
+void main() {
+    ivec2 texel = ivec2(gl_FragCoord.xy);
+    vec4 albedo = texelFetch(s_albedo, texel, 0);
+#if MASK_DISCARD
+    if (albedo.a != float(SKIN_ID)) discard;
+#endif
+    float d = texelFetch(s_depth, texel, 0).r;
+    vec2 g = sss_slope(texel, d);
+    vec2 scale = u_unit * sss_pixels_per_metre(d, g);   // pixels per tap unit
+    vec2 size = vec2(textureSize(s_diffuse, 0));
+    vec3 sum = vec3(0.0);
+    vec3 weight = vec3(0.0);
+    for (int i = 0; i < TAPS; ++i) {
+        vec2 o = u_offsets[i] * scale;
+        vec2 pos = gl_FragCoord.xy + o;
+        float guard = sss_guard(pos, o, d, g);
+        if (guard > 0.0) {
+            vec4 c = texture(s_diffuse, pos / size);
+            sum += u_weights[i] * guard * c.rgb;
+            weight += u_weights[i] * guard * c.a;
+        }
+    }
+    // The centre tap always counts (skin, on its own plane) and weighs > 0 in every channel.
+    vec4 light = texelFetch(s_light, texel, 0);
+    vec3 spec = light_specular(light, texel) * texelFetch(s_specular, texel, 0).rgb;
+    o_color = vec4(sum / weight + u_ambient * albedo.rgb + spec, 1.0);
+}

@@ -1,0 +1,139 @@
+"""Blended objects (``kind: "transparent"``): left out of the G-buffer, drawn after the
+resolve, depth-tested against the opaque depth without writing it, lit forward by the exact
+model, and composited ``opacity * lit + (1 - opacity) * behind``.
+
+Only lights whose volume touches an object are sent with it: each object gets a contiguous
+range of a per-frame light texture (5 RGBA32F texels a light), culled on the CPU by bounding
+spheres. Shadowed lights use their cube map when it is resident after the light pass (with
+more visible shadowed lights than the pool holds, only the last batch's are; the stats say
+how many were left unshadowed).
+"""
+from __future__ import annotations
+
+import moderngl
+import numpy as np
+
+from .base import OVER, Stage, Target
+
+TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map, colour + layer
+
+
+def _is_blended(scene) -> bool:
+    return any(m.kind == "transparent" for inst in scene.meshes for m in inst.part_materials())
+
+
+class TransparentStage(Stage):
+    name = "transparent"
+
+    def __init__(self) -> None:
+        self._lights: moderngl.Texture | None = None
+        self._no_shadow: moderngl.Texture | None = None
+
+    def needed(self, scene, settings) -> bool:
+        return _is_blended(scene)
+
+    def reads(self, settings):
+        return ("zbuffer",)
+
+    def writes(self, settings):
+        # Drawn over "hdr" as it is (blending, not a copy); WBOIT's two sums are its own.
+        out = {"hdr": OVER}
+        if settings.transparency == "wboit":
+            out.update({"wboit.accum": Target("rgba16f"), "wboit.weight": Target("rgba16f")})
+        return out
+
+    @property
+    def nbytes(self) -> int:
+        return sum(t.width * t.height * 16 for t in (self._lights,) if t is not None)
+
+    def release(self) -> None:
+        for t in (self._lights, self._no_shadow):
+            if t is not None:
+                t.release()
+        self._lights = self._no_shadow = None
+
+    def _light_rows(self, io, items) -> tuple[list[tuple[int, int]], int]:
+        """Upload every item's light list; return each item's (first, count)."""
+        view, scene = io.view, io.scene
+        eye = np.asarray(view.camera.position, np.float64)
+        layers = io.shared("shadow.layers", {})
+        lights = [l for l in scene.lights if l.intensity > 0 and any(l.color)]
+        if lights:
+            centres = np.array([l.position for l in lights], np.float64)
+            reach = np.array([max(l.radii) for l in lights])
+        rows, ranges, unshadowed = [], [], 0
+        for item in items:
+            first = len(rows)
+            if lights:
+                near = np.linalg.norm(centres - item.sphere[:3], axis=1) <= reach + item.sphere[3]
+                for i in np.flatnonzero(near):
+                    l = lights[i]
+                    rot, radii = np.asarray(l.rotation_matrix()), np.asarray(l.radii, np.float64)
+                    to_unit = (rot / radii).T          # diag(1/r) R^T
+                    layer = layers.get(id(l), -1) if l.shadows else -1
+                    unshadowed += l.shadows and layer < 0
+                    rows.append(np.concatenate([
+                        [*(centres[i] - eye), reach[i]], [*to_unit[0], 0], [*to_unit[1], 0], [*to_unit[2], 0],
+                        [*(np.asarray(l.color) * l.intensity), layer]]))
+            ranges.append((first, len(rows) - first))
+        data = np.asarray(rows, np.float32).reshape(-1, TEXELS * 4) if rows else np.zeros((1, TEXELS * 4), np.float32)
+        height = max(1, len(data))
+        if self._lights is None or self._lights.height < height:
+            if self._lights is not None:
+                self._lights.release()
+            self._lights = io.ctx.texture((TEXELS, max(height, 2 * (self._lights.height if self._lights else 0), 16)),
+                                          4, dtype="f4")
+            self._lights.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self._lights.write(data.tobytes(), viewport=(0, 0, TEXELS, len(data)))
+        io.stats["transparent_lights"] = len(rows)
+        io.stats["transparent_unshadowed_lights"] = int(unshadowed)
+        return ranges
+
+    def execute(self, io) -> None:
+        ctx, view, s = io.ctx, io.view, io.settings
+        wboit = s.transparency == "wboit"
+        items = [it for it in io.gpu.items if it.kind == "transparent"]
+        eye = np.asarray(view.camera.position, np.float64)
+        if not wboit:   # back to front by distance to the camera, every frame
+            items.sort(key=lambda it: -np.linalg.norm(it.sphere[:3] - eye))
+        ranges = self._light_rows(io, items)
+        prog = io.programs.get("forward/forward.vert", "forward/forward.frag", defines={"WBOIT": wboit})
+        pool = io.shared("shadow.pool")
+        if pool is None and self._no_shadow is None:   # s_shadow must name an array texture
+            self._no_shadow = ctx.texture_array((1, 1, 1), 1, dtype="f4")
+        (pool.texture if pool is not None else self._no_shadow).use(2)
+        self._lights.use(1)
+        io.uniforms(prog, u_view_proj=view.proj @ view.view, u_eye=tuple(map(float, eye)),
+                    u_ambient=tuple(io.scene.ambient), s_albedo=0, s_lights=1, s_shadow=2,
+                    u_shadow_res=float(pool.resolution if pool else 1), u_esm_k=s.shadow.esm_k,
+                    u_bias=s.shadow.bias)
+        if wboit:
+            for slot, value in (("wboit.accum", (0.0, 0.0, 0.0, 1.0)), ("wboit.weight", (0.0,) * 4)):
+                io.framebuffer([slot]).clear(*value)    # the sums only: depth is the opaque one
+            io.framebuffer(["wboit.accum", "wboit.weight"], "zbuffer").use()
+            ctx.blend_func = moderngl.ONE, moderngl.ONE, moderngl.ZERO, moderngl.ONE_MINUS_SRC_ALPHA
+        else:
+            io.framebuffer(["hdr"], "zbuffer").use()
+            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+        ctx.enable(moderngl.DEPTH_TEST | moderngl.BLEND)
+        ctx.depth_func = "<"
+        ctx.blend_equation = moderngl.FUNC_ADD
+        depth_mask = ctx.fbo.depth_mask
+        ctx.fbo.depth_mask = False
+        for item, (first, count) in zip(items, ranges):
+            normal_matrix = np.linalg.inv(item.model[:3, :3]).T
+            io.uniforms(prog, u_model=item.model, u_normal_matrix=normal_matrix, u_albedo=item.albedo,
+                        u_specular=item.specular, u_power=item.power, u_opacity=item.opacity,
+                        u_mirrored=bool(np.linalg.det(item.model[:3, :3]) < 0), u_first=first, u_count=count)
+            item.texture.use(0)
+            io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
+        ctx.fbo.depth_mask = depth_mask
+        ctx.disable(moderngl.DEPTH_TEST)
+        if wboit:
+            comp = io.programs.get("fullscreen.vert", "forward/wboit_composite.frag")
+            io.bind(comp, s_accum="wboit.accum", s_weight="wboit.weight")
+            io.framebuffer(["hdr"]).use()
+            ctx.blend_func = moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA
+            io.fullscreen(comp)
+        ctx.disable(moderngl.BLEND)
+        ctx.blend_func = moderngl.ONE, moderngl.ONE
