@@ -136,6 +136,24 @@ class RawGL:
             q, self.QUERY_RESULT, ctypes.byref(out))
         return out.value
 
+    # -- depth-stencil: moderngl allocates depth textures only as DEPTH_COMPONENT24 and its
+    # clears leave the stencil alone.
+    STENCIL_ATTACHMENT = 0x8D20
+
+    def make_depth_stencil(self, texture_glo: int, width: int, height: int) -> None:
+        """Re-specify a 2D texture's storage as DEPTH24_STENCIL8 (GL_TEXTURE_2D, unit 0)."""
+        self._fn("glActiveTexture", ctypes.c_uint)(0x84C0)
+        self._fn("glBindTexture", ctypes.c_uint, ctypes.c_uint)(0x0DE1, texture_glo)
+        self._fn("glTexImage2D", ctypes.c_uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                 ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p)(
+            0x0DE1, 0, 0x88F0, width, height, 0, 0x84F9, 0x84FA, None)   # DEPTH24_STENCIL8, UNSIGNED_INT_24_8
+
+    def clear_stencil(self, value: int = 0) -> None:
+        """Clear the bound framebuffer's stencil to ``value`` (all bits writable)."""
+        self._fn("glStencilMask", ctypes.c_uint)(0xFF)
+        self._fn("glClearBufferiv", ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int))(
+            0x1802, 0, ctypes.byref(ctypes.c_int(value)))   # GL_STENCIL, draw buffer 0
+
     def stencil(self, enable: bool, func: int = 0x0207, ref: int = 0, mask: int = 0xFF,
                 op: tuple[int, int, int] = (0x1E00, 0x1E00, 0x1E00), write_mask: int = 0xFF) -> None:
         """Stencil test state (defaults: GL_ALWAYS, keep/keep/keep)."""

@@ -67,7 +67,9 @@ def demo_scene(time: float = 0.0, lights: int = N_POINT_LIGHTS, seed: int = 7) -
     (to move them between frames, :func:`animate` the scene instead of building it again)."""
     scene = Scene(camera=Camera(position=(0.0, 1.9, 4.6), target=(0.0, 1.3, -1.0), fov_y=60.0,
                                 near=0.05, far=60.0),
-                  ambient=(0.012, 0.012, 0.014))
+                  ambient=(0.012, 0.012, 0.014),
+                  # The bust is about five times life size: scatter accordingly.
+                  settings={"sss.width": 0.15})
     sx, sy, sz = HALL
     stone = Material(albedo=(0.55, 0.52, 0.48), specular=0.15, specular_power=24, name="stone")
     floor = Material(albedo=(0.35, 0.33, 0.32), specular=0.5, specular_power=64, name="floor")

@@ -78,6 +78,7 @@ class GpuScene:
         self._light_key: tuple | None = None
         self._light_vaos: dict[int, moderngl.VertexArray] = {}
         self.items: list[DrawItem] = []
+        self._instances: dict[int, tuple] = {}   # id -> (instance, versions, items, uids, textures)
 
     # -- meshes ---------------------------------------------------------------------------
     def _mesh(self, geometry) -> GpuMesh:
@@ -165,21 +166,35 @@ class GpuScene:
             self.light_vbo = None
 
     # -- frame ----------------------------------------------------------------------------
+    def _instance_items(self, inst) -> tuple[list[DrawItem], list[int], list[int]]:
+        """An instance's draw items, uploading its meshes and textures as needed."""
+        items, uids, textures = [], [], []
+        for part, material in zip(inst.parts, inst.part_materials()):
+            gm = self._mesh(part.geometry)
+            uids.append(part.geometry.uid)
+            tex = self._texture(material.texture)
+            if material.texture is not None:
+                textures.append(id(material.texture))
+            model = inst.transform @ part.transform
+            items.append(DrawItem(gm, model, tuple(material.albedo), tuple(material.specular_rgb),
+                                  float(material.specular_power), tex, material.kind,
+                                  float(material.opacity), inst, bounding_sphere(part.geometry, model)))
+        return items, uids, textures
+
     def sync(self, scene: Scene) -> None:
-        """Upload what changed, release what is gone, and build this frame's draw list."""
-        items, used_meshes, used_tex = [], set(), set()
+        """Upload what changed, release what is gone, and build this frame's draw list.
+        An instance whose (and whose materials') version is unchanged reuses its items."""
+        items, used_meshes, used_tex, cache = [], set(), set(), {}
         for inst in scene.meshes:
-            for part, material in zip(inst.parts, inst.part_materials()):
-                gm = self._mesh(part.geometry)
-                used_meshes.add(part.geometry.uid)
-                tex = self._texture(material.texture)
-                if material.texture is not None:
-                    used_tex.add(id(material.texture))
-                model = inst.transform @ part.transform
-                items.append(DrawItem(gm, model, tuple(material.albedo),
-                                      tuple(material.specular_rgb), float(material.specular_power),
-                                      tex, material.kind, float(material.opacity), inst,
-                                      bounding_sphere(part.geometry, model)))
+            key = (inst.version,) + tuple(m.version for m in inst.part_materials())
+            entry = self._instances.get(id(inst))
+            if entry is None or entry[0] is not inst or entry[1] != key:
+                entry = (inst, key, *self._instance_items(inst))
+            cache[id(inst)] = entry
+            items += entry[2]
+            used_meshes.update(entry[3])
+            used_tex.update(entry[4])
+        self._instances = cache
         for uid in [u for u in self.meshes if u not in used_meshes]:
             gm = self.meshes.pop(uid)
             for key in [k for k in self._vaos if k[1] == id(gm)]:
@@ -215,3 +230,4 @@ class GpuScene:
         self._release_light_vbo()
         self._light_key = None
         self.items = []
+        self._instances = {}

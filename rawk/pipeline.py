@@ -1,7 +1,6 @@
 """Assembles the stages a scene needs, owns their targets and times each one on the GPU."""
 from __future__ import annotations
 
-import ctypes
 from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -21,11 +20,6 @@ from .stages.base import FORMATS, OVER, Stage, Target
 
 BACK = "#back"   # suffix of the second texture of a slot that a stage updates in place
 
-# Depth-stencil targets: moderngl allocates depth textures only as DEPTH_COMPONENT24 and its
-# clears leave the stencil alone, so the storage is re-specified and the stencil cleared by
-# raw GL through RawGL's loader.
-GL_TEXTURE_2D, GL_DEPTH24_STENCIL8, GL_DEPTH_STENCIL, GL_UNSIGNED_INT_24_8 = 0x0DE1, 0x88F0, 0x84F9, 0x84FA
-GL_STENCIL, GL_STENCIL_ATTACHMENT = 0x1802, 0x8D20
 
 
 class GpuTimers:
@@ -92,6 +86,14 @@ class View:
         return (1.0 / self.proj[0, 0], 1.0 / self.proj[1, 1])
 
 
+def _members(program: moderngl.Program) -> dict:
+    """A program's uniforms by name, kept on the program (moderngl's ``extra`` slot):
+    ``name in program`` walks every member each time."""
+    if program.extra is None:
+        program.extra = {name: program[name] for name in program}
+    return program.extra
+
+
 class FrameIO:
     """What a stage sees while executing: context, programs, scene, view and the slots."""
 
@@ -125,9 +127,7 @@ class FrameIO:
 
     def clear_stencil(self, value: int = 0) -> None:
         """Clear the stencil of the bound framebuffer (moderngl's clear leaves it)."""
-        self.gl._fn("glStencilMask", ctypes.c_uint)(0xFF)
-        self.gl._fn("glClearBufferiv", ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int))(
-            GL_STENCIL, 0, ctypes.byref(ctypes.c_int(value)))
+        self.gl.clear_stencil(value)
 
     def framebuffer(self, colors: Sequence[str], depth: str | None = None) -> moderngl.Framebuffer:
         """A framebuffer over these slots. A slot the stage both reads and writes is drawn
@@ -143,21 +143,24 @@ class FrameIO:
     def uniforms(program: moderngl.Program, **values) -> None:
         """Set uniforms by name, skipping any the compiler removed. Matrices are numpy
         arrays in maths order (row = output), sent column-major as GLSL expects."""
+        members = _members(program)
         for name, value in values.items():
-            if name not in program:
+            member = members.get(name)
+            if member is None:
                 continue
             if isinstance(value, np.ndarray):
-                program[name].write(np.ascontiguousarray(value.T, np.float32).tobytes())
+                member.write(np.ascontiguousarray(value.T, np.float32).tobytes())
             else:
-                program[name].value = value
+                member.value = value
 
     def bind(self, program: moderngl.Program, **samplers: str) -> None:
         """Bind slots to a program's samplers: ``bind(prog, s_depth="depth")``. Units are
         assigned here, in one place, in the order given."""
         for unit, (uniform, slot) in enumerate(samplers.items()):
             self.texture(slot).use(unit)
-            if uniform in program:
-                program[uniform].value = unit
+            member = _members(program).get(uniform)
+            if member is not None:
+                member.value = unit
 
 
 class Pipeline:
@@ -230,11 +233,7 @@ class Pipeline:
             self._specs[slot] = (target, (w, h))
 
     def _add_stencil(self, tex: moderngl.Texture) -> None:
-        tex.use(0)   # binds it to unit 0's GL_TEXTURE_2D for the raw call
-        self.gl._fn("glTexImage2D", ctypes.c_uint, ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int,
-                    ctypes.c_int, ctypes.c_uint, ctypes.c_uint, ctypes.c_void_p)(
-            GL_TEXTURE_2D, 0, GL_DEPTH24_STENCIL8, tex.width, tex.height, 0, GL_DEPTH_STENCIL,
-            GL_UNSIGNED_INT_24_8, None)
+        self.gl.make_depth_stencil(tex.glo, tex.width, tex.height)
         self._stencil.add(tex.glo)
 
     def _free(self, slot: str) -> None:
@@ -255,7 +254,7 @@ class Pipeline:
             fbo = self.ctx.framebuffer(list(colors), depth)
             if depth is not None and depth.glo in self._stencil:
                 bound = self.ctx.fbo or self._outer
-                self.gl.framebuffer_texture(fbo.glo, GL_STENCIL_ATTACHMENT, depth.glo)
+                self.gl.framebuffer_texture(fbo.glo, self.gl.STENCIL_ATTACHMENT, depth.glo)
                 bound.use()   # framebuffer_texture leaves framebuffer 0 bound
             self._fbos[key] = fbo
         return fbo

@@ -134,10 +134,13 @@ class SkinSettings(_Group):
         "`off`: skin is shaded as opaque.", presets={"fast": "jittered", "balanced": "jittered",
                                                      "reference": "separable"},
         choices=("jittered", "separable", "off"))
-    samples: int = option("Taps of the SSS kernel.", presets={"fast": 7, "balanced": 13, "reference": 25},
+    samples: int = option("Taps of the SSS kernel. jittered: 7 = centre + two 3-tap rings, 13 = "
+                          "Hable's table, 25 = Hable's + point reflections; separable: taps per 1-D "
+                          "pass over +-3 sigma.", presets={"fast": 7, "balanced": 13, "reference": 25},
                           choices=(7, 13, 25), type=int)
-    width: float = option("Scattering width in world units (metres): the scale of the profile.",
-                          presets=0.01, lo=1e-5, hi=1.0, type=float)
+    width: float = option("Radius of the scattering kernel in world units: 3 sigma of d'Eon's widest "
+                          "Gaussian (8.2 mm in real skin, so about 0.008 for a life-size head in "
+                          "metres).", presets=0.01, lo=1e-5, hi=1.0, type=float)
 
 
 @dataclass(frozen=True)

@@ -27,7 +27,7 @@ from functools import lru_cache
 import moderngl
 import numpy as np
 
-from .base import Stage
+from .base import OVER, Stage
 from .geometry import MATERIAL_ID
 from .resolve import radiance_target
 
@@ -145,7 +145,7 @@ class SkinStage(Stage):
 
     def writes(self, settings):
         radiance = radiance_target(settings)
-        out = {"skin.diffuse": radiance, "hdr": radiance}
+        out = {"skin.diffuse": radiance, "hdr": OVER}   # drawn over its skin pixels only
         if settings.get("sss.mode") == "separable":
             out.update({"skin.temp": radiance, "skin.blur": radiance})
         return out
