@@ -42,18 +42,19 @@ class GeometryStage(Stage):
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
         io.uniforms(prog, u_proj=view.proj, s_albedo=0)
         material = None
-        for item in io.gpu.items:
-            if item.kind == "transparent":
-                continue
+        items = [it for it in io.gpu.items if it.kind != "transparent"]
+        if items:   # every item's matrices at once: per-item numpy calls dominate the CPU time
+            mv = view.view @ np.array([it.model for it in items])
+            normal = np.linalg.inv(mv[:, :3, :3]).transpose(0, 2, 1)
+            mirrored = np.linalg.det(mv[:, :3, :3]) < 0
+        for i, item in enumerate(items):
             if MATERIAL_ID[item.kind] != material:
                 material = MATERIAL_ID[item.kind]
                 # Where the depth test passes, the stencil takes the material id.
                 gl.stencil(True, func=GL_ALWAYS, ref=material, op=(GL_KEEP, GL_KEEP, GL_REPLACE))
-            mv = view.view @ item.model
-            normal_matrix = np.linalg.inv(mv[:3, :3]).T
-            io.uniforms(prog, u_model_view=mv, u_normal_matrix=normal_matrix, u_albedo=item.albedo,
+            io.uniforms(prog, u_model_view=mv[i], u_normal_matrix=normal[i], u_albedo=item.albedo,
                         u_specular=item.specular, u_power=item.power, u_material=float(material),
-                        u_mirrored=bool(np.linalg.det(mv[:3, :3]) < 0))
+                        u_mirrored=bool(mirrored[i]))
             item.texture.use(0)
             io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
         gl.stencil(False)
