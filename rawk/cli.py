@@ -19,6 +19,16 @@ def _positive(text: str) -> int:
     return value
 
 
+def _gpus(text: str) -> list[int]:
+    try:
+        values = [int(t) for t in text.split(",")]
+    except ValueError:
+        values = [-1]
+    if any(v < 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected EGL device indices like 0,1, got {text}")
+    return values
+
+
 def _scene_arguments(p: argparse.ArgumentParser) -> None:
     """What ``render`` and ``view`` share: the scene, the image size and the settings."""
     p.add_argument("scene", nargs="?", help="scene JSON or a model file (default: the RawK demo)")
@@ -69,6 +79,26 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("--plot", metavar="PNG", help="error against time, the Pareto front marked (matplotlib)")
     b.add_argument("--no-reference", action="store_true", help="times only, no error columns")
     b.add_argument("--gpu", type=int, help="EGL device index")
+
+    j = sub.add_parser("batch", help="render the frames of a JSON-lines job file (one frame a "
+                       "line), skipping those a previous run finished")
+    j.add_argument("jobs", help='one JSON object a line: {"scene": FILE or {...}, "out": PNG, "hdr": '
+                   '.npy/.exr, "depth": .npy/.exr, "camera": {...}, "settings": {...}, "width": W, '
+                   '"height": H}; scene files are relative to the job file')
+    j.add_argument("--out", required=True, metavar="DIR",
+                   help="output folder: the jobs' output paths are relative to it; it holds manifest.jsonl")
+    j.add_argument("--workers", type=_positive, metavar="N",
+                   help="worker processes, or Ray actors with --ray (default: 1, one per --gpus entry, "
+                   "or with --ray one per GPU, else per CPU)")
+    j.add_argument("--gpus", type=_gpus, metavar="0,1", help="EGL devices: worker i uses the (i mod n)th")
+    j.add_argument("--ray", nargs="?", const=True, metavar="ADDRESS",
+                   help="render on Ray actors: a local Ray instance, or the cluster at ADDRESS "
+                   "(put --ray after JOBS, or write --ray=ADDRESS)")
+    j.add_argument("--width", type=_positive, default=1280, help="frame width of jobs that give none")
+    j.add_argument("--height", type=_positive, default=720, help="frame height of jobs that give none")
+    j.add_argument("--preset", help="fast | balanced | reference (under each job's settings)")
+    j.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one setting for every job (repeatable; a job's own settings win)")
 
     sub.add_parser("info", help="GL vendor, renderer, version, limits and the shadow path auto picks")
     return p
@@ -154,6 +184,22 @@ def _bench(args) -> int:
     return 0
 
 
+def _batch(args) -> int:
+    import time
+
+    from .batch import MANIFEST, render_many
+
+    t0 = time.perf_counter()
+    results = render_many(args.jobs, args.out, workers=args.workers, gpus=args.gpus, ray=args.ray,
+                          width=args.width, height=args.height, settings=_settings(args),
+                          progress=True)
+    done = [r.skipped for r in results]
+    rendered, seconds = done.count(False), time.perf_counter() - t0
+    print(f"{rendered} frames rendered ({rendered / seconds:.2f} frames/s), {done.count(True)} "
+          f"skipped as finished; manifest: {Path(args.out) / MANIFEST}")
+    return 0
+
+
 def _info(args) -> int:
     from .meshes import primitive
     from .renderer import Renderer
@@ -174,7 +220,8 @@ def _info(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        return {"render": _render, "view": _view, "bench": _bench, "info": _info}[args.command](args)
+        return {"render": _render, "view": _view, "bench": _bench, "batch": _batch,
+                "info": _info}[args.command](args)
     except (RawkError, OSError) as e:
         if args.debug:
             raise

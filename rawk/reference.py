@@ -12,8 +12,10 @@ Not (yet) modelled:
   front, over the opaque surface (up to ``MAX_LAYERS`` layers a pixel), like the GPU's
   ``transparency=sorted`` would if it sorted per pixel; as on the GPU they receive shadows
   but cast none, and write no depth.
-* ``kind == "skin"`` is shaded as opaque: the SSSSS blur of its diffuse term is not applied
-  (the hook is marked in :func:`_shade`; a later issue).
+* Skin (``kind == "skin"``): its diffuse term is convolved with d'Eon's six-Gaussian
+  profile over the skin pixels, weighted by world distance (:func:`_scatter_skin`), before
+  ambient and specular are added; with ``sss.mode=off`` the GPU's difference from it is what
+  scattering contributes.
 * Textures are sampled bilinearly at full resolution; the GPU's trilinear mipmaps differ
   where a texture is minified.
 * Post effects (bloom, anti-aliasing) do not exist here; ``frame.color`` is only exposure,
@@ -401,8 +403,9 @@ def _light_sums(s: _Surface, lights: _Lights, caster: _Caster,
 
 
 def _shade(scene: Scene, s: _Surface, tiles: np.ndarray, caster: _Caster,
-           offset: float) -> np.ndarray:
-    """Radiance of the exact model at each surface point; lights are culled per screen tile."""
+           offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """Radiance of the exact model at each surface point, and its diffuse part (what skin
+    scatters); lights are culled per screen tile."""
     lights = _Lights.of(scene.lights)
     light_diffuse, light_specular = np.zeros_like(s.points), np.zeros_like(s.points)
     if len(lights.centre):
@@ -411,9 +414,58 @@ def _shade(scene: Scene, s: _Surface, tiles: np.ndarray, caster: _Caster,
             light_diffuse[sel], light_specular[sel] = _light_sums(s.subset(sel), lights, caster,
                                                                   offset)
     diffuse = light_diffuse * s.albedo
-    # Hook (later issue): d'Eon's six-Gaussian screen-space blur of `diffuse` on pixels whose
-    # material kind is "skin" belongs here, before the specular and ambient terms are added.
-    return np.asarray(scene.ambient) * s.albedo + diffuse + light_specular * s.specular
+    return np.asarray(scene.ambient) * s.albedo + diffuse + light_specular * s.specular, diffuse
+
+
+# d'Eon & Luebke, GPU Gems 3 ch. 14: skin's diffusion profile as six Gaussians, variances in
+# mm^2 and per-channel weights (NUMERICS A.7). `sss.width` is the world length that 3 sigma of
+# the widest one (8.17 mm in real skin) maps to, as on the GPU.
+DEON_VARIANCES = np.array([0.0064, 0.0484, 0.187, 0.567, 1.99, 7.41])
+DEON_WEIGHTS = np.array([[0.233, 0.455, 0.649], [0.100, 0.336, 0.344], [0.118, 0.198, 0.0],
+                         [0.113, 0.007, 0.007], [0.358, 0.004, 0.0], [0.078, 0.0, 0.0]])
+_MAX_SCATTER_PX = 64   # window half-width cap of the reference's scattering sums
+
+
+def _scatter_skin(hdr: np.ndarray, diffuse: np.ndarray, points: np.ndarray, hit: np.ndarray,
+                  skin: np.ndarray, depth: np.ndarray, camera: Camera, width: int, height: int,
+                  sss_width: float) -> None:
+    """Replace the diffuse term of skin pixels by its convolution with d'Eon's profile over
+    the skin seen in screen space: for each skin pixel, the other skin pixels within 3 sigma
+    of the widest Gaussian, weighted by each Gaussian at their world distance (so depth
+    discontinuities cut the kernel) and normalised per Gaussian (non-skin carries no
+    weight), then summed with d'Eon's per-channel weights (each channel's sum to 1)."""
+    variances = DEON_VARIANCES * (sss_width / (3 * np.sqrt(DEON_VARIANCES[-1]))) ** 2
+    reach = 3 * np.sqrt(variances[-1])
+    size = width * height
+    img_d = np.zeros((size, 3))
+    img_p = np.full((size, 3), np.nan)
+    mask = np.zeros(size, bool)
+    img_d[hit[skin]], img_p[hit[skin]], mask[hit[skin]] = diffuse[skin], points[skin], True
+    img_d, img_p, mask = (a.reshape(height, width, -1) for a in (img_d, img_p, mask))
+    focal = height / (2 * np.tan(np.radians(camera.fov_y) / 2))
+    nearest = depth.reshape(height, width)[mask[..., 0]].min()
+    half = int(min(_MAX_SCATTER_PX, np.ceil(reach / nearest * focal)))
+    # Each Gaussian is normalised on its own (it carries its weight's share of the light):
+    # sampled at pixel spacing, a sub-pixel Gaussian then rightly leaves its pixel as it is.
+    num = np.zeros((len(variances), height, width, 3))
+    den = np.zeros((len(variances), height, width, 1))
+    pad = lambda a, v: np.pad(a, ((half, half), (half, half), (0, 0)), constant_values=v)
+    pd, pp, pm = pad(img_d, 0.0), pad(img_p, np.nan), pad(mask, False)
+    for dy in range(-half, half + 1):
+        for dx in range(-half, half + 1):
+            q = (slice(half + dy, half + dy + height), slice(half + dx, half + dx + width))
+            with np.errstate(invalid="ignore"):
+                r2 = ((pp[q] - img_p) ** 2).sum(axis=2, keepdims=True)
+            ok = pm[q] & mask & (r2 <= reach * reach)
+            if not ok.any():
+                continue
+            g = np.where(ok[None], np.exp(-np.nan_to_num(r2)[None] / (2 * variances[:, None, None, None])), 0.0)
+            num += g * pd[q][None]
+            den += g
+    per_gaussian = np.where(den > 0, num / np.where(den > 0, den, 1.0), img_d[None])
+    blurred = np.einsum("ic,ihwc->hwc", DEON_WEIGHTS, per_gaussian).reshape(size, 3)
+    idx = hit[skin]
+    hdr[idx] += blurred[idx] - diffuse[skin]
 
 
 class _NoCaster:
@@ -441,7 +493,7 @@ def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, eye: n
         idx, k, t = active[found], k[found], t[found]
         surface = _Surface.at(glass, k, u[found], v[found], eye + t[:, None] * dirs[idx], eye)
         opacity = np.array([m.opacity for m in glass.materials])[glass.material[k]]
-        layers.append((idx, _shade(scene, surface, tiles[idx], shadows, offset), opacity))
+        layers.append((idx, _shade(scene, surface, tiles[idx], shadows, offset)[0], opacity))
         t_min[idx] = np.nextafter(t, np.inf) * (1 + 1e-12)     # past this layer
         active = idx
     for idx, lit, opacity in reversed(layers):                  # farthest layer first
@@ -481,8 +533,8 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
     The camera defaults to ``scene.camera`` or ``scene.frame_camera()``; ``settings``
     (default ``Settings()``, with the scene's settings layered under its explicit keys)
     supply only ``exposure`` and ``tonemap`` for ``frame.color``: nothing here is
-    approximated. Blended parts are composited per pixel; skin is shaded as opaque (see the
-    module docstring). ``frame.hdr`` is the radiance, ``frame.depth`` the linear view depth
+    approximated. Blended parts are composited per pixel; skin scatters with d'Eon's profile
+    (see the module docstring). ``frame.hdr`` is the radiance, ``frame.depth`` the linear view depth
     (inf where no surface lies within [near, far]).
     """
     start = time.perf_counter()
@@ -506,8 +558,12 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
         k, t, u, v = caster.first_hit(origins, dirs, camera.near, camera.far)
         hit = np.flatnonzero(k >= 0)
         surface = _Surface.at(tris, k[hit], u[hit], v[hit], eye + t[hit, None] * dirs[hit], eye)
-        hdr[hit] = _shade(scene, surface, tiles[hit], caster, SHADOW_OFFSET * scale)
+        hdr[hit], diffuse = _shade(scene, surface, tiles[hit], caster, SHADOW_OFFSET * scale)
         depth[hit] = t[hit]
+        skin = np.array([m.kind == "skin" for m in tris.materials])[tris.material[k[hit]]]
+        if skin.any():
+            _scatter_skin(hdr, diffuse, surface.points, hit, skin, depth, camera, width, height,
+                          settings.sss.width)
     if glass is not None:
         _composite_blended(scene, glass, caster or _NoCaster(), eye, dirs, np.minimum(depth, camera.far),
                            camera.near, tiles, hdr, SHADOW_OFFSET * scale)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -28,11 +29,43 @@ class Frame:
 _NUMPY = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}
 
 
+# The targets a Frame holds, with the channels kept of each.
+_OUTPUTS = (("color", 3), ("hdr", 3), ("depth", 1))
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """How one target's bytes read back: its shape, element type and the channels kept."""
+    height: int
+    width: int
+    components: int
+    dtype: type
+    channels: int
+
+    @classmethod
+    def of(cls, tex: moderngl.Texture, channels: int) -> "_Layout":
+        return cls(tex.height, tex.width, tex.components, _NUMPY[tex.dtype], channels)
+
+    @property
+    def nbytes(self) -> int:
+        return self.height * self.width * self.components * np.dtype(self.dtype).itemsize
+
+    def image(self, data: bytes) -> np.ndarray:
+        """The bytes as an H x W x channels array, flipped so row 0 is the top."""
+        raw = np.frombuffer(data, dtype=self.dtype)
+        img = raw.reshape(self.height, self.width, self.components)[::-1, :, :self.channels]
+        return np.ascontiguousarray(img)
+
+
 def _read(tex: moderngl.Texture, channels: int) -> np.ndarray:
     """A texture as an H x W x channels array, flipped so row 0 is the top."""
-    raw = np.frombuffer(tex.read(), dtype=_NUMPY[tex.dtype])
-    img = raw.reshape(tex.height, tex.width, tex.components)[::-1, :, :channels]
-    return np.ascontiguousarray(img)
+    return _Layout.of(tex, channels).image(tex.read())
+
+
+def _frame(color: np.ndarray, hdr: np.ndarray, depth: np.ndarray, stats: dict[str, Any]) -> Frame:
+    depth = depth[:, :, 0].copy()
+    depth[~(depth > 0)] = np.inf
+    return Frame(color, hdr.astype(np.float32), depth, stats)
 
 
 class Renderer:
@@ -53,6 +86,9 @@ class Renderer:
         self.ctx = ctx or create_headless(gpu)
         # Raw GL entry points come from EGL unless the caller's context has its own loader.
         self.pipeline = Pipeline(self.ctx, default_stages(), gl or RawGL(), strict_gl=strict_gl)
+        # submit()/result(): frames whose readback is under way, and pixel buffers to reuse.
+        self._in_flight: deque[tuple[dict[str, Any], list[tuple[moderngl.Buffer, _Layout]]]] = deque()
+        self._spare: list[moderngl.Buffer] = []
         self.resize(width, height)
 
     def resize(self, width: int, height: int) -> None:
@@ -89,16 +125,51 @@ class Renderer:
         """Render ``scene`` and read colour, HDR radiance and depth back to numpy."""
         stats = self.draw(scene, camera)
         tex = self.pipeline.textures
-        color = _read(tex["color"], 3)
-        hdr = _read(tex["hdr"], 3).astype(np.float32)
-        depth = _read(tex["depth"], 1)[:, :, 0].copy()
-        depth[~(depth > 0)] = np.inf
+        arrays = [_read(tex[name], channels) for name, channels in _OUTPUTS]
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
-        return Frame(color, hdr, depth, stats)
+        return _frame(*arrays, stats)
+
+    def submit(self, scene: Scene, camera: Camera | None = None) -> None:
+        """Draw a frame and queue its readback into pixel-buffer objects, without waiting
+        for the GPU; :meth:`result` returns the oldest submitted frame. Submitting frame i+1
+        before taking frame i lets the GPU render i+1 while i is copied and mapped. Frames
+        equal :meth:`render`'s; their ``gpu_ms`` are those of the newest frame the GPU has
+        finished (as :meth:`draw`'s), since waiting for this frame's would stall."""
+        stats = self.draw(scene, camera)
+        reads = []
+        for name, channels in _OUTPUTS:
+            tex = self.pipeline.textures[name]
+            layout = _Layout.of(tex, channels)
+            buf = next((b for b in self._spare if b.size == layout.nbytes), None)
+            if buf is None:
+                buf = self.ctx.buffer(reserve=layout.nbytes)
+            else:
+                self._spare.remove(buf)
+            tex.read_into(buf)   # into a GL_PIXEL_PACK_BUFFER: queued, not waited for
+            reads.append((buf, layout))
+        self._in_flight.append((stats, reads))
+
+    def result(self) -> Frame:
+        """The oldest submitted frame, mapping its pixel buffers (waits only for its own copy)."""
+        if not self._in_flight:
+            raise ContextError("Renderer.result: no submitted frame is waiting")
+        stats, reads = self._in_flight.popleft()
+        arrays = [layout.image(buf.read()) for buf, layout in reads]
+        # Newest first, and only as many as two frames in flight use: a size change does
+        # not leave the old size's buffers behind.
+        self._spare[:0] = [buf for buf, _ in reads]
+        for buf in self._spare[2 * len(_OUTPUTS):]:
+            buf.release()
+        del self._spare[2 * len(_OUTPUTS):]
+        stats["gpu_ms"] = dict(self.pipeline.timers.last)
+        return _frame(*arrays, stats)
 
     def close(self) -> None:
         """Free every GL object (and the context, if this renderer made it)."""
+        for buf in self._spare + [b for _, reads in self._in_flight for b, _ in reads]:
+            buf.release()
+        self._spare, self._in_flight = [], deque()
         if self.pipeline is not None:
             self.pipeline.release()
             self.pipeline = None

@@ -314,3 +314,44 @@ def test_gpu_with_rgb_specular_agrees_with_the_reference(render):
     same = np.isclose(gpu.depth, ref.depth, rtol=1e-4, atol=0)     # inf == inf included
     assert same.sum() >= same.size - 3
     assert np.abs(gpu.hdr - ref.hdr)[same].max() < 3e-3
+
+
+def _skin_step_scene(width=0.3):
+    """Two skin planes side by side, white and dark, under one broad light: the diffuse
+    term steps at x = 0, and scattering must soften the step."""
+    scene = rawk.Scene(camera=rawk.Camera(position=(0.0, 4.0, 0.0), target=(0.0, 0.0, 0.0),
+                                          up=(0.0, 0.0, -1.0), fov_y=60.0), settings={"sss.width": width})
+    for x, albedo in ((-1.5, (0.9, 0.9, 0.9)), (1.5, (0.05, 0.05, 0.05))):
+        scene.add_mesh(primitive("plane", size=[3.0, 6.0]), transform=transform_matrix((x, 0.0, 0.0)),
+                       material=rawk.Material(albedo=albedo, kind="skin"))
+    scene.add_light(rawk.PointLight(position=(0.0, 3.0, 0.0), radius=20.0, intensity=1.0))
+    return scene
+
+
+def test_reference_scatters_skin_and_keeps_energy():
+    scene = _skin_step_scene()
+    ref = render_reference(scene, 48, 48).hdr
+    for mesh in scene.meshes:
+        mesh.material = rawk.Material(albedo=mesh.material.albedo, kind="opaque")
+    opaque = render_reference(scene, 48, 48).hdr
+    step = slice(20, 28)
+    # Red scatters farthest: across the step it carries more light into the dark side.
+    dark = (slice(None), slice(25, 27))
+    gain = ref[dark] - opaque[dark]
+    assert (gain[..., 0] > 0).all() and gain[..., 0].mean() > 2 * gain[..., 2].mean()
+    # Away from the step nothing changes: a uniformly lit area keeps its energy.
+    # (a smooth falloff changes by its curvature only: 1e-4)
+    np.testing.assert_allclose(ref[4:-4, 4:12], opaque[4:-4, 4:12], rtol=2e-4)   # the image border
+    # cuts the kernel (screen space), so border rows are left out
+    np.testing.assert_allclose(ref[4:-4, 38:-4], opaque[4:-4, 38:-4], rtol=2e-4)
+    assert np.abs(ref[:, step] - opaque[:, step]).max() > 0.01
+
+
+def test_gpu_separable_sss_approaches_the_reference(render):
+    scene = _skin_step_scene()
+    ref = render_reference(scene, 48, 48).hdr
+    err = {m: np.sqrt(np.mean((render(scene, 48, 48, light_buffer="rgba32f", **{"sss.mode": m,
+                               "sss.samples": 25}).hdr - ref)[:, 16:32] ** 2))
+           for m in ("off", "separable", "jittered")}
+    assert err["separable"] < 0.5 * err["off"], err
+    assert err["jittered"] < err["off"], err

@@ -183,7 +183,7 @@ def test_red_spreads_farther_into_the_dark_than_blue(render, mode):
     red, blue = dark[:, 0], dark[:, 2]
     # Red carries d'Eon's wide Gaussians, blue almost only the narrow ones.
     assert red.sum() > 2.5 * blue.sum()
-    reach = lambda c: int(np.nonzero(c > 0.005)[0].max())
+    reach = lambda c: int(np.nonzero(c > 0.005)[0].max(initial=-1))
     assert reach(red) >= reach(blue) + 2
     assert blue[2:].max() < 0.005 < red[2]
 
@@ -191,13 +191,14 @@ def test_red_spreads_farther_into_the_dark_than_blue(render, mode):
 def test_jittered_is_close_to_separable(render):
     """The error of the jittered kernel against the separable reference (25 taps), as a
     fraction of what scattering changes, over the pixels it changes at the edge. Measured on
-    llvmpipe: 0.32 with 13 taps, 0.27 with 25, 0.34 with 7 (worst pixel 13 %, 11 %, 18 % of
-    the lit level): the jittered disc is sparse, and Hable's 13 taps are lopsided."""
+    llvmpipe: 0.43 with 13 taps, 0.36 with 25, 0.62 with 7: the jittered disc is sparse,
+    Hable's 13 taps are lopsided, and its bilinear taps blur sub-pixel lobes that the
+    separable path (sampling the profile per pixel, as the reference) leaves sharp."""
     ref = render(albedo_step(), 64, 32, **sss("separable", samples=25)).hdr
     off = render(albedo_step(), 64, 32, **sss("off")).hdr
     band = np.abs(ref - off).max(axis=-1) > 1e-3
     assert band.sum() > 100
-    for n, bound in ((13, 0.36), (25, 0.31), (7, 0.38)):
+    for n, bound in ((13, 0.47), (25, 0.40), (7, 0.68)):
         jit = render(albedo_step(), 64, 32, **sss("jittered", samples=n)).hdr
         err = np.linalg.norm((jit - ref)[band]) / np.linalg.norm((off - ref)[band])
         assert err < bound, (n, err)

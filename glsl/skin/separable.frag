@@ -2,9 +2,9 @@
 // Separable screen-space subsurface scattering, the accurate path: d'Eon & Luebke's skin
 // diffusion profile, a sum of six Gaussians (GPU Gems 3 ch. 14, 2007), each one blurred
 // as a horizontal then a vertical 1-D pass (a 2-D Gaussian is the product of two 1-D ones)
-// and the six results summed with their per-channel weights. The taps of a pass are the
-// standard normal integrated over equal bins spanning +-3 sigma (d'Eon's 7-tap kernel for
-// 7 taps). Depth scaling and the per-tap guard are Jimenez et al.'s (include/sss.glsl);
+// and the six results summed with their per-channel weights. The taps of a pass are
+// evenly spaced over +-3 sigma; each reads its nearest pixel, weighted by the Gaussian at
+// that pixel's distance. Depth scaling and the per-tap guard are Jimenez et al.'s (include/sss.glsl);
 // taps that do not count are renormalised away, so each pass is a weighted average.
 // Horizontal passes write the blur with alpha 1 (the skin mask of the next pass's input);
 // vertical passes add weight * blur into the sum.
@@ -15,7 +15,6 @@ uniform sampler2D s_input;        // rgb premultiplied by the skin mask in a
 uniform vec2 u_dir;               // (1, 0) or (0, 1)
 uniform float u_sigma;            // the Gaussian's standard deviation, metres on the skin
 uniform float u_taps[TAPS];       // tap offsets in units of sigma
-uniform float u_tap_weights[TAPS];
 uniform vec3 u_weight;            // the Gaussian's per-channel weight in the profile
 uniform float u_alpha;
 
@@ -37,9 +36,17 @@ void main() {
         vec2 pos = gl_FragCoord.xy + o;
         float guard = sss_guard(pos, o, d, g);
         if (guard > 0.0) {
-            vec4 c = texture(s_input, pos / size);
-            sum += u_tap_weights[i] * guard * c.rgb;
-            weight += u_tap_weights[i] * guard * c.a;
+            // The nearest pixel, weighted by the Gaussian at its own distance: the profile
+            // sampled on the pixel grid, as the reference does. (Bilinear taps with the
+            // bins' weights blur every Gaussian by a pixel's tent, and one narrower than a
+            // pixel must leave it as it is.) Taps are evenly spaced, so pixels hit by several
+            // taps are counted in proportion and the normalisation below removes it.
+            ivec2 k = clamp(ivec2(floor(pos)), ivec2(0), ivec2(size) - 1);
+            float r = length(vec2(k - texel)) / max(length(step), 1e-6);   // in sigmas
+            float w = exp(-0.5 * r * r) * guard;
+            vec4 c = texelFetch(s_input, k, 0);
+            sum += w * c.rgb;
+            weight += w * c.a;
         }
     }
     // The centre tap (offset 0) always counts, so weight > 0.

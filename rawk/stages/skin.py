@@ -210,9 +210,8 @@ class SkinStage(Stage):
     def _separable(self, io, frame: _Frame) -> None:
         ctx, n = io.ctx, io.settings.get("sss.samples")
         prog = io.programs.get("fullscreen.vert", "skin/separable.frag", defines={**frame.defines, "TAPS": n})
-        taps, tap_weights = _uniform_arrays("separable", n)
+        taps, _ = _uniform_arrays("separable", n)   # offsets only: weights are per pixel
         prog["u_taps"].write(taps)
-        prog["u_tap_weights"].write(tap_weights)
         io.uniforms(prog, **frame.uniforms)
         mm = io.settings.get("sss.width") / PROFILE_RADIUS_MM   # metres per mm of profile
         io.framebuffer(["skin.blur"]).clear()

@@ -1,0 +1,640 @@
+"""Batch rendering: many frames from JSON-lines jobs, in this process, in local worker
+processes or on Ray actors, skipping the frames a manifest says are finished.
+
+A job is one frame, one JSON object a line (blank lines are ignored)::
+
+    {"scene": "scene.json" | {...inline scene...}, "out": "f0001.png", "hdr": "f0001.npy",
+     "depth": "f0001d.npy", "camera": {"position": [...], ...}, "settings": {"aa": "none"},
+     "width": 320, "height": 240}
+
+- ``scene``: a scene file, relative to the jobs file (to ``base_dir`` for in-memory jobs),
+  or an inline scene object (its mesh and texture paths relative to the same folder).
+- ``out`` (.png colour), ``hdr`` and ``depth`` (.npy or .exr): at least one, relative to the
+  output folder and inside it; no two jobs may write the same file.
+- ``camera``: fields replacing those of the scene's camera (or of its auto-framed one).
+- ``settings``: dotted-key overrides over the batch's settings (which are over the scene
+  file's ``"settings"`` as usual: scene settings sit under every explicit choice).
+- ``width``/``height``: the frame size, else the batch's defaults.
+
+Each finished frame appends a line to ``DIR/manifest.jsonl``; a re-run skips a job whose
+entry has the same key (a hash of the job line, the scene file's bytes and the effective
+settings) and whose files all exist.
+"""
+from __future__ import annotations
+
+import difflib
+import hashlib
+import json
+import multiprocessing
+import os
+import time
+from collections import Counter, deque
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from multiprocessing.connection import Connection, wait
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+from .errors import ContextError, RawkError, SceneError, SettingsError
+from .outputs import write_all
+from .renderer import Frame, Renderer
+from .scene import Camera, FieldError, Scene, _JsonObject
+from .settings import Settings, validate_overrides
+
+__all__ = ["MANIFEST", "FrameResult", "Job", "read_jobs", "render_many"]
+
+MANIFEST = "manifest.jsonl"
+JOB_KEYS = ("scene", "out", "hdr", "depth", "camera", "settings", "width", "height")
+# Output key -> the Frame array it holds and the file types that can hold it.
+OUTPUTS = {"out": ("color", (".png",)), "hdr": ("hdr", (".npy", ".exr")),
+           "depth": ("depth", (".npy", ".exr"))}
+# A frame whose worker died this often fails the batch: the frame itself may be the killer.
+MAX_ATTEMPTS = 3
+_MAX_LISTED = 20   # invalid lines listed in one error
+
+
+@dataclass(frozen=True)
+class Job:
+    """One validated frame: everything a worker needs to render and write it."""
+    index: int
+    where: str                  # "jobs.jsonl:3" or "jobs[2]", how messages name the job
+    scene: str | dict           # absolute scene-file path, or an inline scene
+    scene_key: str              # shared by the jobs of one scene: its path or its hash
+    base_dir: str               # an inline scene's mesh and texture paths start here
+    outputs: dict[str, str]     # "out" / "hdr" / "depth" -> path relative to the output folder
+    camera: dict[str, Any]      # camera field overrides
+    settings: dict[str, Any]    # explicit settings: the batch's, then the line's
+    width: int
+    height: int
+    key: str                    # hash of the line, the scene file and the effective settings
+
+
+@dataclass
+class FrameResult:
+    """What became of one job: its files (absolute), or the frame when nothing is written."""
+    index: int
+    where: str
+    outputs: dict[str, Path]
+    skipped: bool               # finished by an earlier run (the manifest says so)
+    key: str
+    renderer: str               # GL_RENDERER of the worker that rendered it
+    device: int                 # its EGL device index
+    worker: str
+    stats: dict[str, Any]       # Frame.stats plus "ms", the worker's wall time for the job
+    frame: Frame | None = None  # only when render_many has no output folder
+
+
+# --------------------------------------------------------------------------- reading jobs
+
+
+def _kind(e: Exception) -> type[RawkError]:
+    """The public error type of ``e`` (the CLI's exit code follows it)."""
+    return next((t for t in (SceneError, SettingsError, ContextError) if isinstance(e, t)),
+                RawkError)
+
+
+def _located(e: Exception, where: str) -> RawkError:
+    """``e`` as its public error type, its message prefixed with the job's location."""
+    return _kind(e)(f"{where}: {e}")
+
+
+def _canonical(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, separators=(",", ":"),
+                      default=lambda o: o.tolist() if hasattr(o, "tolist") else str(o))
+
+
+def _digest(*parts: Any) -> str:
+    return hashlib.sha256("\n".join(map(_canonical, parts)).encode()).hexdigest()[:32]
+
+
+def _load_scene(spec: str | dict, base_dir: str) -> Scene:
+    if isinstance(spec, str):
+        return Scene.load(spec)
+    return Scene.from_dict(spec, base_dir=base_dir, source="scene")
+
+
+def _camera(scene: Scene, overrides: Mapping[str, Any], width: int, height: int) -> Camera | None:
+    """The scene's camera (or its auto-framed one) with the job's fields replaced; None
+    without overrides, which leaves the choice to the Renderer as in ``render``."""
+    if not overrides:
+        return None
+    base = scene.camera or scene.frame_camera(aspect=width / height)
+    return Camera(**{**{k: getattr(base, k) for k in Camera._fields}, **overrides})
+
+
+def _fail(what: str) -> None:
+    raise SceneError(what)
+
+
+class _Reader:
+    """Validates job entries, loading each distinct scene once; collects every error."""
+
+    def __init__(self, settings: Settings, width: int, height: int, base_dir: Path,
+                 outputs: bool) -> None:
+        self.settings, self.width, self.height = settings, width, height
+        self.base_dir, self.want_outputs = base_dir, outputs
+        self.scenes: dict[str, tuple[Scene | None, str]] = {}   # key -> (scene, file digest)
+        self.written: dict[str, str] = {}                       # output path -> where
+        self.errors: list[RawkError] = []
+
+    def add(self, index: int, where: str, data: Any) -> Job | None:
+        try:
+            return self.job(index, where, data)
+        except (RawkError, OSError) as e:
+            self.errors.append(_located(e, where))
+            return None
+
+    def job(self, index: int, where: str, data: Any) -> Job | None:
+        if not isinstance(data, dict):
+            _fail(f"expected a JSON object, got {type(data).__name__}")
+        for key in getattr(data, "duplicates", ()):
+            _fail(f"{key}: duplicate key; expected each key once")
+        for key in data:
+            if key not in JOB_KEYS:
+                near = difflib.get_close_matches(str(key), JOB_KEYS, n=1)
+                hint = f" (did you mean '{near[0]}'?)" if near else ""
+                _fail(f"unknown key {key!r}{hint}; expected "
+                                 f"{', '.join(repr(k) for k in JOB_KEYS)}")
+        if "scene" not in data:
+            _fail("missing required key 'scene' (a scene file or an inline scene)")
+        width, height = (self.size(data, k, d) for k, d in
+                         (("width", self.width), ("height", self.height)))
+        outputs = self.outputs(where, data)
+        overrides = validate_overrides(data.get("settings", {}), "settings")
+        settings = Settings(**{**self.settings.explicit, **overrides})
+        camera = data.get("camera", {})
+        if not isinstance(camera, dict):
+            _fail(f"camera: expected an object of camera fields, got {camera!r:.60}")
+        for key in camera:
+            if key not in Camera._fields:
+                _fail(f"camera.{key}: unknown camera field; expected one of "
+                                 f"{', '.join(Camera._fields)}")
+
+        spec = data["scene"]
+        if isinstance(spec, str):
+            spec = str((self.base_dir / spec).resolve())
+            scene_key = spec
+        elif isinstance(spec, dict):
+            scene_key = "inline:" + _digest(spec)
+        else:
+            _fail(f"scene: expected a scene file name or an inline scene object, "
+                             f"got {spec!r:.60}")
+        if scene_key not in self.scenes:
+            self.scenes[scene_key] = (None, "")   # a scene that fails is reported once
+            scene = _load_scene(spec, str(self.base_dir))
+            digest = hashlib.sha256(Path(spec).read_bytes()).hexdigest() if isinstance(spec, str) else ""
+            self.scenes[scene_key] = (scene, digest)
+        scene, digest = self.scenes[scene_key]
+        if scene is None:
+            return None
+        try:
+            _camera(scene, camera, width, height)
+        except FieldError as e:
+            _fail(f"camera.{e.field}{e.suffix}: {e.what}")
+        effective = settings.layered(scene.settings or {}).as_dict()
+        line = {**data, "width": width, "height": height}
+        return Job(index, where, spec, scene_key, str(self.base_dir), outputs, dict(camera),
+                   dict(settings.explicit), width, height, _digest(line, digest, effective))
+
+    def size(self, data: dict, key: str, default: int) -> int:
+        value = data.get(key, default)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            _fail(f"{key}: expected a positive integer, got {value!r:.40}")
+        return value
+
+    def outputs(self, where: str, data: dict) -> dict[str, str]:
+        found = {k: data[k] for k in OUTPUTS if k in data}
+        if not self.want_outputs:
+            if found:
+                _fail(f"{', '.join(found)}: no output folder was given, so frames "
+                                 "are returned, not written; leave out 'out', 'hdr' and 'depth'")
+            return {}
+        if not found:
+            _fail("expected at least one output: 'out' (.png), 'hdr' or 'depth' "
+                             "(.npy or .exr)")
+        for key, rel in found.items():
+            suffixes = OUTPUTS[key][1]
+            if not isinstance(rel, str) or PurePosixPath(rel).suffix.lower() not in suffixes:
+                _fail(f"{key}: expected a file name ending in "
+                                 f"{' or '.join(suffixes)}, got {rel!r:.60}")
+            path = PurePosixPath(rel)
+            if path.is_absolute() or ".." in path.parts or str(path) == MANIFEST:
+                _fail(f"{key}: expected a path inside the output folder (relative, "
+                                 f"no '..', not {MANIFEST}), got {rel!r}")
+            if str(path) in self.written:
+                _fail(f"{key}: {rel} is also written by {self.written[str(path)]}")
+        for rel in found.values():
+            self.written[str(PurePosixPath(rel))] = where
+        return {k: str(PurePosixPath(v)) for k, v in found.items()}
+
+
+def _entries(source: str | Path | Iterable[Mapping]) -> tuple[list[tuple[str, Any]], Path | None]:
+    """(where, parsed line) of every job, and the jobs file's folder (None for a list)."""
+    if not isinstance(source, (str, Path)):
+        return [(f"jobs[{i}]", data) for i, data in enumerate(source)], None
+    path = Path(source)
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except FileNotFoundError:
+        raise SceneError(f"{path}: no such jobs file") from None
+    except UnicodeDecodeError as e:
+        raise SceneError(f"{path}: expected UTF-8 JSON lines, found an invalid byte at offset "
+                         f"{e.start}") from None
+    entries = []
+    for n, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            data = json.loads(line, object_pairs_hook=_JsonObject.from_pairs)
+        except json.JSONDecodeError as e:
+            data = SceneError(f"{path}:{n}: invalid JSON: {e.msg} (column {e.colno})")
+        entries.append((f"{path}:{n}", data))
+    return entries, path.parent
+
+
+def read_jobs(source: str | Path | Iterable[Mapping], *, width: int = 1280, height: int = 720,
+              settings: Settings | Mapping[str, Any] | None = None,
+              base_dir: str | Path | None = None, outputs: bool = True) -> list[Job]:
+    """Validate every job of a jobs file (or a list of job dicts), loading each distinct
+    scene once. Raises one SceneError / SettingsError (the first problem's type) listing
+    every invalid line as ``file:line: what`` (``jobs[i]: what`` for a list).
+
+    ``width``/``height``: the size of jobs that give none; ``settings``: the batch's, under
+    each job's; ``base_dir``: where a list's scene paths start (default: the working
+    directory); ``outputs``: False when frames are returned instead of written."""
+    if not isinstance(settings, Settings):
+        settings = Settings.from_dict(settings or {})
+    entries, folder = _entries(source)
+    reader = _Reader(settings, width, height, Path(base_dir or folder or "."), outputs)
+    jobs = []
+    for where, data in entries:
+        if isinstance(data, RawkError):
+            reader.errors.append(data)
+        elif (job := reader.add(len(jobs), where, data)) is not None:
+            jobs.append(job)
+    if reader.errors:
+        first, n = reader.errors[0], len(reader.errors)
+        lines = [str(e) for e in reader.errors[:_MAX_LISTED]]
+        if n > _MAX_LISTED:
+            lines.append(f"... and {n - _MAX_LISTED} more invalid jobs")
+        raise _kind(first)("\n".join(lines))
+    return jobs
+
+
+# --------------------------------------------------------------------------- one worker
+
+
+class _Session:
+    """One Renderer and the scenes it has loaded: what every back end's worker runs.
+
+    A scene is loaded once and never changed (cameras and settings are applied per frame),
+    so the same Geometry objects come back and their GPU buffers stay. Frames go through
+    ``Renderer.submit``/``result``: submit frame i+1 before finishing frame i and frame i+1
+    renders while frame i is read back and written.
+    """
+
+    def __init__(self, out_dir: Path | None, gpu: int | None, worker: str) -> None:
+        self.renderer = Renderer(gpu=gpu)
+        self.out_dir, self.device, self.worker = out_dir, gpu or 0, worker
+        self.gl_renderer = self.renderer.ctx.info["GL_RENDERER"]
+        self.scenes: dict[str, Scene] = {}
+        self.settings: dict[str, Settings] = {}
+        self.pending: deque[tuple[Job, float]] = deque()
+
+    def submit(self, job: Job) -> None:
+        t0 = time.perf_counter()
+        try:
+            scene = self.scenes.get(job.scene_key)
+            if scene is None:
+                scene = self.scenes[job.scene_key] = _load_scene(job.scene, job.base_dir)
+            key = _canonical(job.settings)
+            if key not in self.settings:
+                self.settings[key] = Settings(**job.settings)
+            r = self.renderer
+            r.settings = self.settings[key]
+            r.resize(job.width, job.height)
+            r.submit(scene, _camera(scene, job.camera, job.width, job.height))
+        except RawkError as e:
+            raise _located(e, job.where) from None
+        self.pending.append((job, t0))
+
+    def finish(self) -> FrameResult:
+        job, t0 = self.pending.popleft()
+        try:
+            frame = self.renderer.result()
+            outputs = {}
+            if self.out_dir is not None:
+                outputs = {k: self.out_dir / rel for k, rel in job.outputs.items()}
+                write_all({path: getattr(frame, OUTPUTS[k][0]) for k, path in outputs.items()})
+        except (RawkError, OSError) as e:
+            raise _located(e, job.where) from None
+        stats = {**frame.stats, "ms": (time.perf_counter() - t0) * 1e3}
+        return FrameResult(job.index, job.where, outputs, False, job.key, self.gl_renderer,
+                           self.device, self.worker, stats,
+                           frame if self.out_dir is None else None)
+
+    def render(self, job: Job) -> FrameResult:
+        self.submit(job)
+        return self.finish()
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+# --------------------------------------------------------------------------- back ends
+
+
+def _in_process(jobs: list[Job], out_dir: Path | None, gpu: int | None) -> Iterator[FrameResult]:
+    session = _Session(out_dir, gpu, f"pid {os.getpid()}")
+    try:
+        for job in jobs:
+            session.submit(job)
+            if len(session.pending) > 1:   # one frame in flight
+                yield session.finish()
+        while session.pending:
+            yield session.finish()
+    finally:
+        session.close()
+
+
+def _worker_main(conn: Connection, out_dir: Path | None, gpu: int | None) -> None:
+    """A local worker process: jobs come in through ``conn``, results (or the error) go out."""
+    try:
+        session = _Session(out_dir, gpu, f"pid {os.getpid()}")
+        while True:
+            # Finish the older frame once the next is drawing, or when no job is waiting.
+            if len(session.pending) > 1 or (session.pending and not conn.poll()):
+                conn.send(session.finish())
+                continue
+            job = conn.recv()
+            if job is None:
+                return
+            session.submit(job)
+    except (EOFError, KeyboardInterrupt):   # the parent went away or was interrupted
+        pass
+    except Exception as e:   # every failure goes to the parent, which raises it
+        conn.send(e if isinstance(e, RawkError)
+                  else RawkError(f"worker pid {os.getpid()}: {type(e).__name__}: {e}"))
+
+
+def _receive(p: "_Process") -> tuple[list[FrameResult | RawkError], bool]:
+    """Every message waiting from a worker, and whether it is still alive."""
+    messages = []
+    try:
+        while p.conn.poll():
+            messages.append(p.conn.recv())
+    except (EOFError, OSError):
+        return messages, False
+    return messages, p.process.is_alive()
+
+
+@dataclass
+class _Process:
+    process: multiprocessing.process.BaseProcess
+    conn: Connection
+    device: int | None
+    held: dict[int, Job]   # sent and not yet reported back, by job index
+
+
+# Jobs a local worker holds: one drawing, one reading back, one waiting in the pipe so the
+# worker never idles for the round trip to the parent.
+_LOCAL_DEPTH = 3
+
+
+def _local(jobs: list[Job], out_dir: Path | None, workers: int,
+           gpus: Sequence[int] | None) -> Iterator[FrameResult]:
+    """Worker processes (spawned: a forked GL driver is not safe), jobs dealt out as each
+    reports back; a worker that dies is replaced and its frames go back to the queue."""
+    mp = multiprocessing.get_context("spawn")
+
+    def start(device: int | None) -> _Process:
+        ours, theirs = mp.Pipe()
+        p = mp.Process(target=_worker_main, args=(theirs, out_dir, device), daemon=True)
+        p.start()
+        theirs.close()
+        return _Process(p, ours, device, {})
+
+    queue, attempts = deque(jobs), Counter()
+    procs = [start(gpus[i % len(gpus)] if gpus else None) for i in range(min(workers, len(jobs)))]
+    try:
+        while queue or any(p.held for p in procs):
+            for p in procs:
+                while queue and len(p.held) < _LOCAL_DEPTH:
+                    job = queue.popleft()
+                    p.held[job.index] = job
+                    try:
+                        p.conn.send(job)
+                    except OSError:   # it died: its sentinel says so below
+                        break
+            wait([p.conn for p in procs] + [p.process.sentinel for p in procs])
+            for p in list(procs):
+                results, alive = _receive(p)
+                for msg in results:
+                    if isinstance(msg, RawkError):
+                        raise msg
+                    del p.held[msg.index]
+                    yield msg
+                if alive:
+                    continue
+                p.process.join()
+                p.conn.close()
+                procs.remove(p)
+                for job in p.held.values():
+                    attempts[job.index] += 1
+                    if attempts[job.index] >= MAX_ATTEMPTS:
+                        raise RawkError(f"{job.where}: a worker died {MAX_ATTEMPTS} times while "
+                                        f"rendering this frame (last exit code "
+                                        f"{p.process.exitcode})")
+                queue.extendleft(sorted(p.held.values(), key=lambda j: -j.index))
+                if queue:
+                    procs.append(start(p.device))
+    finally:
+        for p in procs:
+            try:
+                p.conn.send(None)
+            except OSError:
+                pass
+        for p in procs:
+            p.process.join(timeout=10)
+            if p.process.is_alive():
+                p.process.kill()
+                p.process.join()
+            p.conn.close()
+
+
+class _RayWorker:
+    """A Ray actor owning one Renderer, on the GPU Ray assigned it when it has one."""
+
+    def __init__(self, out_dir: Path | None, use_gpu: bool) -> None:
+        import ray
+        gpu = int(ray.get_gpu_ids()[0]) if use_gpu else None
+        self.session = _Session(out_dir, gpu, f"ray actor pid {os.getpid()}")
+
+    def render(self, job: Job) -> FrameResult:
+        return self.session.render(job)
+
+
+def _ray(jobs: list[Job], out_dir: Path | None, workers: int | None,
+         address: bool | str) -> Iterator[FrameResult]:
+    """Ray actors, one Renderer each; Ray restarts an actor that dies and retries its tasks."""
+    try:
+        import ray
+    except ImportError:
+        raise RawkError("the Ray back end needs Ray: pip install 'rawk[ray]'") from None
+    started = not ray.is_initialized()
+    if started:
+        ray.init(address=None if address is True else address, log_to_driver=False)
+    actors = []
+    try:
+        resources = ray.cluster_resources()
+        gpus = int(resources.get("GPU", 0))
+        # No more actors than the cluster can place, or the extra ones would wait forever.
+        capacity = gpus or int(resources.get("CPU", 1))
+        count = min(workers or capacity, capacity, len(jobs))
+        cls = ray.remote(_RayWorker).options(num_cpus=1, num_gpus=1 if gpus else 0,
+                                             max_restarts=MAX_ATTEMPTS,
+                                             max_task_retries=MAX_ATTEMPTS)
+        actors = [cls.remote(out_dir, bool(gpus)) for _ in range(count)]
+        queue, running, held = deque(jobs), {}, Counter()
+        while queue or running:
+            for a, actor in enumerate(actors):
+                # Two per actor: the next one is already in its mailbox when one ends.
+                while queue and held[a] < 2:
+                    job = queue.popleft()
+                    running[actor.render.remote(job)] = (a, job)
+                    held[a] += 1
+            done, _ = ray.wait(list(running), num_returns=1)
+            a, job = running.pop(done[0])
+            held[a] -= 1
+            try:
+                yield ray.get(done[0])
+            except ray.exceptions.RayTaskError as e:
+                raise (e.cause if isinstance(e.cause, Exception) else e) from None
+            except ray.exceptions.RayActorError:
+                raise RawkError(f"{job.where}: the Ray actor rendering this frame died "
+                                f"{MAX_ATTEMPTS + 1} times") from None
+    finally:
+        for actor in actors:
+            ray.kill(actor)
+        if started:
+            ray.shutdown()
+
+
+# --------------------------------------------------------------------------- manifest
+
+
+class _Manifest:
+    """``DIR/manifest.jsonl``: a line per finished frame, appended only by the parent, each
+    in one write() after the frame's files are in place; a crash leaves at most a torn
+    last line, which reading skips."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir, self.path = out_dir, out_dir / MANIFEST
+        self.entries: dict[str, dict[str, Any]] = {}
+        try:
+            text = self.path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            text = ""
+        for line in text.splitlines():
+            try:
+                entry = json.loads(line)
+                self.entries[entry["key"]] = entry
+            except (ValueError, KeyError, TypeError):
+                continue
+        self.torn = bool(text) and not text.endswith("\n")
+        self._file = None
+
+    def finished(self, job: Job) -> dict[str, Any] | None:
+        entry = self.entries.get(job.key)
+        if entry and all((self.out_dir / rel).is_file() for rel in job.outputs.values()):
+            return entry
+        return None
+
+    def record(self, result: FrameResult, job: Job) -> None:
+        if self._file is None:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.path, "ab", buffering=0)
+            if self.torn:   # end the torn line so the next entry starts a line of its own
+                self._file.write(b"\n")
+        entry = {"key": job.key, "job": job.where, "outputs": job.outputs,
+                 "renderer": result.renderer, "device": result.device, "worker": result.worker,
+                 "ms": round(result.stats["ms"], 3),
+                 "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        self._file.write((json.dumps(entry) + "\n").encode())
+        self.entries[job.key] = entry
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
+
+
+# --------------------------------------------------------------------------- API
+
+
+def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path | None, *,
+                workers: int | None = None, gpus: Sequence[int] | None = None,
+                ray: bool | str | None = None, width: int = 1280, height: int = 720,
+                settings: Settings | Mapping[str, Any] | None = None,
+                base_dir: str | Path | None = None, progress: bool = False) -> Iterator[FrameResult]:
+    """Render every job; yields a FrameResult per frame (skipped ones first, then rendered
+    ones as they finish). Every job is validated before this returns (see
+    :func:`read_jobs`); rendering starts when the iterator is first advanced.
+
+    ``jobs``: a jobs file, a list of job dicts or of :func:`read_jobs`' Jobs. ``out_dir``:
+    where outputs and the manifest go; None writes nothing and puts each Frame in its
+    result (jobs then name no outputs). ``workers``: processes (Ray actors with ``ray``;
+    default 1, one per entry of ``gpus``, or on Ray one per GPU, else per CPU). ``gpus``:
+    EGL device indices, worker i on ``gpus[i % len(gpus)]``. ``ray``: True to use the Ray
+    connection already made (or start a local one), or a cluster address."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise RawkError(f"workers: expected a positive integer, got {workers!r}")
+    if gpus is not None:
+        gpus = list(gpus)
+        if not gpus or any(isinstance(g, bool) or not isinstance(g, int) or g < 0 for g in gpus):
+            raise ContextError(f"gpus: expected EGL device indices >= 0, got {gpus!r}")
+        if ray:
+            raise RawkError("gpus: Ray assigns GPUs to its actors; leave gpus out with ray")
+    out = None if out_dir is None else Path(out_dir)
+    if not isinstance(jobs, (str, Path)):
+        jobs = list(jobs)
+    if isinstance(jobs, (str, Path)) or not all(isinstance(j, Job) for j in jobs):
+        jobs = read_jobs(jobs, width=width, height=height, settings=settings, base_dir=base_dir,
+                         outputs=out is not None)
+    manifest = None if out is None else _Manifest(out)
+    done = {}
+    if manifest is not None:
+        done = {j.index: entry for j in jobs if (entry := manifest.finished(j)) is not None}
+    todo = [j for j in jobs if j.index not in done]
+    if ray:
+        backend = _ray(todo, out, workers, ray)
+    elif (workers or len(gpus or [None])) > 1:
+        backend = _local(todo, out, workers or len(gpus), gpus)
+    else:
+        backend = _in_process(todo, out, gpus[0] if gpus else None)
+    return _results(jobs, done, todo, backend, manifest, progress)
+
+
+def _results(jobs: list[Job], done: dict[int, dict], todo: list[Job],
+             backend: Iterator[FrameResult], manifest: _Manifest | None,
+             progress: bool) -> Iterator[FrameResult]:
+    from tqdm import tqdm
+    for job in jobs:
+        if (entry := done.get(job.index)) is not None:
+            yield FrameResult(job.index, job.where,
+                              {k: manifest.out_dir / rel for k, rel in job.outputs.items()},
+                              True, job.key, entry["renderer"], entry["device"], entry["worker"], {})
+    by_index = {j.index: j for j in todo}
+    bar = tqdm(total=len(todo), unit="frame", disable=not progress,
+               desc=f"rawk batch ({len(done)} skipped)" if done else "rawk batch")
+    try:
+        for result in backend:
+            if manifest is not None:
+                manifest.record(result, by_index[result.index])
+            bar.update()
+            yield result
+    finally:
+        bar.close()
+        backend.close()
+        if manifest is not None:
+            manifest.close()
