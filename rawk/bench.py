@@ -31,6 +31,7 @@ SWEEPS: dict[str, list[Any]] = {
     "light_bounds": ["gs", "fullscreen"],
     "sss.mode": ["jittered", "separable", "off"],
     "sss.samples": [7, 13, 25],
+    "transparency": ["sorted", "wboit"],
 }
 SHADOW_EPS = 1e-3     # relative drop of radiance that counts as "in shadow"
 
