@@ -18,6 +18,7 @@ python3 "$here/light_pass.py" --frames 20 --lights 400 1000 | tee "$out/light_pa
 python3 "$here/light_pass.py" --frames 10 --lights 1000 --width 1920 --height 1080 | tee -a "$out/light_pass.jsonl"
 python3 "$here/shadow_paths.py" --frames 8 | tee "$out/shadow_paths.jsonl"
 python3 "$here/skin_post.py" --width 1920 --height 1080 --frames 15 | tee "$out/skin_post.jsonl"
+python3 "$here/glass.py" --width 1280 --height 720 --frames 10 | tee "$out/glass.jsonl"
 python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
 python3 "$here/trade.py" --width 320 --height 180 | tee "$out/trade.jsonl"
 python3 "$here/peer.py" --frames 10 | tee "$out/peer.txt"

@@ -1,0 +1,118 @@
+"""Batch throughput: frames/s of an orbiting-camera job at 256x256 and 1280x720.
+
+Modes (one JSON line each):
+- ``render`` / ``submit``: one Renderer in this process writing PNG + HDR + depth per frame,
+  reading back with ``render()`` (waits for the GPU) or ``submit()``/``result()`` (frame i+1
+  renders while frame i is read back and written): the in-process batch without and with
+  the non-stalling readback.
+- ``batch1`` / ``batch2`` / ``ray``: ``rawk.batch.render_many`` with 1 worker, 2 local worker
+  processes, and Ray actors (one per CPU, or per GPU) on a local Ray instance started first.
+  ``fps`` counts from the call (worker start-up included), ``fps_warm`` from the first result.
+
+    python benchmarks/batch_throughput.py --frames 64 [--sizes 256x256,1280x720] [--modes ...]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import rawk
+from rawk.batch import render_many
+from rawk.outputs import write_all
+
+SCENE = {
+    "rawk_scene": 1,
+    "camera": {"position": [0, 2, 5], "target": [0, 0.5, 0], "fov_y": 45},
+    "ambient": [0.03, 0.03, 0.03],
+    "materials": {"floor": {"albedo": [0.6, 0.6, 0.6], "specular": 0.2, "specular_power": 24},
+                  "ball": {"albedo": [0.8, 0.3, 0.2], "specular": 0.5, "specular_power": 48}},
+    "meshes": [{"primitive": "plane", "size": [8, 8], "material": "floor"},
+               {"primitive": "sphere", "radius": 0.6, "material": "ball",
+                "transform": {"translation": [0, 0.6, 0]}}],
+    "lights": [{"type": "point", "position": [1.5, 2.5, 1], "color": [1, 0.9, 0.8], "intensity": 2,
+                "radius": 6, "shadows": True},
+               {"type": "point", "position": [-2, 1.5, -1], "color": [0.3, 0.5, 1],
+                "intensity": 1.5, "radius": 5},
+               {"type": "ellipsoid", "position": [0, 0.3, 2], "radii": [3, 1, 1.5],
+                "rotation": [0, 30, 0], "color": [1, 0.5, 0.2], "intensity": 1}],
+}
+
+
+def orbit(i: int, n: int) -> list[float]:
+    a = 2 * math.pi * i / n
+    return [5 * math.sin(a), 2, 5 * math.cos(a)]
+
+
+def jobs(n: int) -> list[dict]:
+    return [{"scene": SCENE, "out": f"f{i:04d}.png", "hdr": f"h{i:04d}.npy", "depth": f"d{i:04d}.npy",
+             "camera": {"position": orbit(i, n)}} for i in range(n)]
+
+
+def in_process(n: int, width: int, height: int, out: Path, overlap: bool) -> tuple[float, str]:
+    """Seconds for n frames rendered and written by one Renderer (context creation excluded)."""
+    scene = rawk.Scene.from_dict(SCENE)
+    cams = [rawk.Camera(position=orbit(i, n), target=(0, 0.5, 0), fov_y=45) for i in range(n)]
+
+    def write(i: int, frame: rawk.Frame) -> None:
+        write_all({out / f"f{i:04d}.png": frame.color, out / f"h{i:04d}.npy": frame.hdr,
+                   out / f"d{i:04d}.npy": frame.depth})
+
+    with rawk.Renderer(width, height) as r:
+        r.render(scene, cams[0])   # programs compiled, targets allocated, shadow path chosen
+        t0 = time.perf_counter()
+        if overlap:
+            for i, cam in enumerate(cams):
+                r.submit(scene, cam)
+                if i:
+                    write(i - 1, r.result())
+            write(n - 1, r.result())
+        else:
+            for i, cam in enumerate(cams):
+                write(i, r.render(scene, cam))
+        return time.perf_counter() - t0, r.ctx.info["GL_RENDERER"]
+
+
+def batch(n: int, width: int, height: int, out: Path, **kwargs) -> tuple[float, float, str]:
+    """Seconds for the whole batch and from its first result on, and the GL renderer."""
+    t0 = time.perf_counter()
+    first = None
+    for result in render_many(jobs(n), out, width=width, height=height, **kwargs):
+        first = first or time.perf_counter()
+    return time.perf_counter() - t0, time.perf_counter() - first, result.renderer
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--frames", type=int, default=64)
+    p.add_argument("--sizes", default="256x256,1280x720")
+    p.add_argument("--modes", default="render,submit,batch1,batch2,ray")
+    args = p.parse_args()
+    modes = args.modes.split(",")
+    if "ray" in modes:
+        import ray
+        ray.init(num_cpus=os.cpu_count(), include_dashboard=False, log_to_driver=False)
+    n = args.frames
+    for size in args.sizes.split(","):
+        width, height = map(int, size.split("x"))
+        for mode in modes:
+            with tempfile.TemporaryDirectory() as tmp:
+                row = {"mode": mode, "width": width, "height": height, "frames": n}
+                if mode in ("render", "submit"):
+                    seconds, gl = in_process(n, width, height, Path(tmp), mode == "submit")
+                    row.update(seconds=seconds, fps=n / seconds)
+                else:
+                    kwargs = {"ray": True} if mode == "ray" else {"workers": int(mode[-1])}
+                    seconds, warm, gl = batch(n, width, height, Path(tmp), **kwargs)
+                    row.update(seconds=seconds, fps=n / seconds,
+                               fps_warm=(n - 1) / warm if warm > 0 else None)
+                row = {k: round(v, 3) if isinstance(v, float) else v for k, v in row.items()}
+                print(json.dumps({**row, "renderer": gl}), flush=True)
+
+
+if __name__ == "__main__":
+    main()
