@@ -9,6 +9,9 @@ Modes (one JSON line each):
   processes, and Ray actors (one per CPU, or per GPU) on a local Ray instance started first.
   ``fps`` counts from the call (worker start-up included), ``fps_warm`` from the first result.
 
+Modes take turns ``--repeat`` times (a shared machine's load then hits them alike); each line
+reports the median run and every run's fps.
+
     python benchmarks/batch_throughput.py --frames 64 [--sizes 256x256,1280x720] [--modes ...]
 """
 from __future__ import annotations
@@ -91,6 +94,7 @@ def main() -> None:
     p.add_argument("--frames", type=int, default=64)
     p.add_argument("--sizes", default="256x256,1280x720")
     p.add_argument("--modes", default="render,submit,batch1,batch2,ray")
+    p.add_argument("--repeat", type=int, default=1)
     args = p.parse_args()
     modes = args.modes.split(",")
     if "ray" in modes:
@@ -99,19 +103,24 @@ def main() -> None:
     n = args.frames
     for size in args.sizes.split(","):
         width, height = map(int, size.split("x"))
+        runs: dict[str, list[dict]] = {m: [] for m in modes}
+        for _ in range(args.repeat):
+            for mode in modes:
+                with tempfile.TemporaryDirectory() as tmp:
+                    if mode in ("render", "submit"):
+                        seconds, gl = in_process(n, width, height, Path(tmp), mode == "submit")
+                        run = {"fps": n / seconds}
+                    else:
+                        kwargs = {"ray": True} if mode == "ray" else {"workers": int(mode[-1])}
+                        seconds, warm, gl = batch(n, width, height, Path(tmp), **kwargs)
+                        run = {"fps": n / seconds, "fps_warm": (n - 1) / warm}
+                runs[mode].append(run)
         for mode in modes:
-            with tempfile.TemporaryDirectory() as tmp:
-                row = {"mode": mode, "width": width, "height": height, "frames": n}
-                if mode in ("render", "submit"):
-                    seconds, gl = in_process(n, width, height, Path(tmp), mode == "submit")
-                    row.update(seconds=seconds, fps=n / seconds)
-                else:
-                    kwargs = {"ray": True} if mode == "ray" else {"workers": int(mode[-1])}
-                    seconds, warm, gl = batch(n, width, height, Path(tmp), **kwargs)
-                    row.update(seconds=seconds, fps=n / seconds,
-                               fps_warm=(n - 1) / warm if warm > 0 else None)
-                row = {k: round(v, 3) if isinstance(v, float) else v for k, v in row.items()}
-                print(json.dumps({**row, "renderer": gl}), flush=True)
+            median = sorted(runs[mode], key=lambda r: r["fps"])[len(runs[mode]) // 2]
+            row = {"mode": mode, "width": width, "height": height, "frames": n,
+                   **{k: round(v, 3) for k, v in median.items()},
+                   "fps_runs": [round(r["fps"], 3) for r in runs[mode]], "renderer": gl}
+            print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":

@@ -22,3 +22,4 @@ python3 "$here/glass.py" --width 1280 --height 720 --frames 10 | tee "$out/glass
 python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
 python3 "$here/trade.py" --width 320 --height 180 | tee "$out/trade.jsonl"
 python3 "$here/peer.py" --frames 10 | tee "$out/peer.txt"
+python3 "$here/batch_throughput.py" | tee "$out/batch_throughput.jsonl"

@@ -33,7 +33,9 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import Any, NoReturn
+
+from tqdm import tqdm
 
 from .errors import ContextError, RawkError, SceneError, SettingsError
 from .outputs import write_all
@@ -122,7 +124,7 @@ def _camera(scene: Scene, overrides: Mapping[str, Any], width: int, height: int)
     return Camera(**{**{k: getattr(base, k) for k in Camera._fields}, **overrides})
 
 
-def _fail(what: str) -> None:
+def _fail(what: str) -> NoReturn:
     raise SceneError(what)
 
 
@@ -153,8 +155,7 @@ class _Reader:
             if key not in JOB_KEYS:
                 near = difflib.get_close_matches(str(key), JOB_KEYS, n=1)
                 hint = f" (did you mean '{near[0]}'?)" if near else ""
-                _fail(f"unknown key {key!r}{hint}; expected "
-                                 f"{', '.join(repr(k) for k in JOB_KEYS)}")
+                _fail(f"unknown key {key!r}{hint}; expected {', '.join(repr(k) for k in JOB_KEYS)}")
         if "scene" not in data:
             _fail("missing required key 'scene' (a scene file or an inline scene)")
         width, height = (self.size(data, k, d) for k, d in
@@ -168,21 +169,20 @@ class _Reader:
         for key in camera:
             if key not in Camera._fields:
                 _fail(f"camera.{key}: unknown camera field; expected one of "
-                                 f"{', '.join(Camera._fields)}")
+                      f"{', '.join(Camera._fields)}")
 
         spec = data["scene"]
-        if isinstance(spec, str):
-            spec = str((self.base_dir / spec).resolve())
-            scene_key = spec
+        if isinstance(spec, (str, os.PathLike)):
+            spec = scene_key = str((self.base_dir / spec).resolve())
         elif isinstance(spec, dict):
             scene_key = "inline:" + _digest(spec)
         else:
-            _fail(f"scene: expected a scene file name or an inline scene object, "
-                             f"got {spec!r:.60}")
+            _fail(f"scene: expected a scene file name or an inline scene object, got {spec!r:.60}")
         if scene_key not in self.scenes:
             self.scenes[scene_key] = (None, "")   # a scene that fails is reported once
             scene = _load_scene(spec, str(self.base_dir))
-            digest = hashlib.sha256(Path(spec).read_bytes()).hexdigest() if isinstance(spec, str) else ""
+            # An edited scene file changes its jobs' keys (an inline scene is in the line).
+            digest = "" if scene_key != spec else hashlib.sha256(Path(spec).read_bytes()).hexdigest()
             self.scenes[scene_key] = (scene, digest)
         scene, digest = self.scenes[scene_key]
         if scene is None:
@@ -206,21 +206,20 @@ class _Reader:
         found = {k: data[k] for k in OUTPUTS if k in data}
         if not self.want_outputs:
             if found:
-                _fail(f"{', '.join(found)}: no output folder was given, so frames "
-                                 "are returned, not written; leave out 'out', 'hdr' and 'depth'")
+                _fail(f"{', '.join(found)}: no output folder was given, so frames are returned, "
+                      "not written; leave out 'out', 'hdr' and 'depth'")
             return {}
         if not found:
-            _fail("expected at least one output: 'out' (.png), 'hdr' or 'depth' "
-                             "(.npy or .exr)")
+            _fail("expected at least one output: 'out' (.png), 'hdr' or 'depth' (.npy or .exr)")
         for key, rel in found.items():
             suffixes = OUTPUTS[key][1]
             if not isinstance(rel, str) or PurePosixPath(rel).suffix.lower() not in suffixes:
-                _fail(f"{key}: expected a file name ending in "
-                                 f"{' or '.join(suffixes)}, got {rel!r:.60}")
+                _fail(f"{key}: expected a file name ending in {' or '.join(suffixes)}, "
+                      f"got {rel!r:.60}")
             path = PurePosixPath(rel)
             if path.is_absolute() or ".." in path.parts or str(path) == MANIFEST:
-                _fail(f"{key}: expected a path inside the output folder (relative, "
-                                 f"no '..', not {MANIFEST}), got {rel!r}")
+                _fail(f"{key}: expected a path inside the output folder (relative, no '..', "
+                      f"not {MANIFEST}), got {rel!r}")
             if str(path) in self.written:
                 _fail(f"{key}: {rel} is also written by {self.written[str(path)]}")
         for rel in found.values():
@@ -345,6 +344,8 @@ class _Session:
 
 
 def _in_process(jobs: list[Job], out_dir: Path | None, gpu: int | None) -> Iterator[FrameResult]:
+    if not jobs:
+        return
     session = _Session(out_dir, gpu, f"pid {os.getpid()}")
     try:
         for job in jobs:
@@ -370,7 +371,7 @@ def _worker_main(conn: Connection, out_dir: Path | None, gpu: int | None) -> Non
             if job is None:
                 return
             session.submit(job)
-    except (EOFError, KeyboardInterrupt):   # the parent went away or was interrupted
+    except (EOFError, BrokenPipeError, KeyboardInterrupt):   # the parent went away or was interrupted
         pass
     except Exception as e:   # every failure goes to the parent, which raises it
         conn.send(e if isinstance(e, RawkError)
@@ -477,6 +478,8 @@ class _RayWorker:
 def _ray(jobs: list[Job], out_dir: Path | None, workers: int | None,
          address: bool | str) -> Iterator[FrameResult]:
     """Ray actors, one Renderer each; Ray restarts an actor that dies and retries its tasks."""
+    if not jobs:
+        return
     try:
         import ray
     except ImportError:
@@ -489,7 +492,7 @@ def _ray(jobs: list[Job], out_dir: Path | None, workers: int | None,
         resources = ray.cluster_resources()
         gpus = int(resources.get("GPU", 0))
         # No more actors than the cluster can place, or the extra ones would wait forever.
-        capacity = gpus or int(resources.get("CPU", 1))
+        capacity = max(1, gpus or int(resources.get("CPU", 1)))
         count = min(workers or capacity, capacity, len(jobs))
         cls = ray.remote(_RayWorker).options(num_cpus=1, num_gpus=1 if gpus else 0,
                                              max_restarts=MAX_ATTEMPTS,
@@ -526,11 +529,11 @@ def _ray(jobs: list[Job], out_dir: Path | None, workers: int | None,
 class _Manifest:
     """``DIR/manifest.jsonl``: a line per finished frame, appended only by the parent, each
     in one write() after the frame's files are in place; a crash leaves at most a torn
-    last line, which reading skips."""
+    last line, which reading skips. The last entry naming a file says what it holds."""
 
     def __init__(self, out_dir: Path) -> None:
         self.out_dir, self.path = out_dir, out_dir / MANIFEST
-        self.entries: dict[str, dict[str, Any]] = {}
+        self.latest: dict[str, dict[str, Any]] = {}   # output path -> entry
         try:
             text = self.path.read_text(encoding="utf-8")
         except FileNotFoundError:
@@ -538,16 +541,18 @@ class _Manifest:
         for line in text.splitlines():
             try:
                 entry = json.loads(line)
-                self.entries[entry["key"]] = entry
-            except (ValueError, KeyError, TypeError):
+                self.latest.update((rel, entry) for rel in entry["outputs"].values())
+            except (ValueError, KeyError, TypeError, AttributeError):
                 continue
         self.torn = bool(text) and not text.endswith("\n")
         self._file = None
 
     def finished(self, job: Job) -> dict[str, Any] | None:
-        entry = self.entries.get(job.key)
-        if entry and all((self.out_dir / rel).is_file() for rel in job.outputs.values()):
-            return entry
+        """The entry of the run that wrote this job's files, if they exist and still hold it."""
+        entries = [self.latest.get(rel) for rel in job.outputs.values()]
+        if all(e is not None and e.get("key") == job.key and (self.out_dir / rel).is_file()
+               for e, rel in zip(entries, job.outputs.values())):
+            return entries[0]
         return None
 
     def record(self, result: FrameResult, job: Job) -> None:
@@ -561,7 +566,7 @@ class _Manifest:
                  "ms": round(result.stats["ms"], 3),
                  "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         self._file.write((json.dumps(entry) + "\n").encode())
-        self.entries[job.key] = entry
+        self.latest.update((rel, entry) for rel in job.outputs.values())
 
     def close(self) -> None:
         if self._file is not None:
@@ -575,7 +580,8 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
                 workers: int | None = None, gpus: Sequence[int] | None = None,
                 ray: bool | str | None = None, width: int = 1280, height: int = 720,
                 settings: Settings | Mapping[str, Any] | None = None,
-                base_dir: str | Path | None = None, progress: bool = False) -> Iterator[FrameResult]:
+                base_dir: str | Path | None = None,
+                progress: bool = False) -> Iterator[FrameResult]:
     """Render every job; yields a FrameResult per frame (skipped ones first, then rendered
     ones as they finish). Every job is validated before this returns (see
     :func:`read_jobs`); rendering starts when the iterator is first advanced.
@@ -606,10 +612,11 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
     if manifest is not None:
         done = {j.index: entry for j in jobs if (entry := manifest.finished(j)) is not None}
     todo = [j for j in jobs if j.index not in done]
+    count = workers or (len(gpus) if gpus else 1)
     if ray:
         backend = _ray(todo, out, workers, ray)
-    elif (workers or len(gpus or [None])) > 1:
-        backend = _local(todo, out, workers or len(gpus), gpus)
+    elif count > 1:
+        backend = _local(todo, out, count, gpus)
     else:
         backend = _in_process(todo, out, gpus[0] if gpus else None)
     return _results(jobs, done, todo, backend, manifest, progress)
@@ -618,12 +625,11 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
 def _results(jobs: list[Job], done: dict[int, dict], todo: list[Job],
              backend: Iterator[FrameResult], manifest: _Manifest | None,
              progress: bool) -> Iterator[FrameResult]:
-    from tqdm import tqdm
     for job in jobs:
         if (entry := done.get(job.index)) is not None:
-            yield FrameResult(job.index, job.where,
-                              {k: manifest.out_dir / rel for k, rel in job.outputs.items()},
-                              True, job.key, entry["renderer"], entry["device"], entry["worker"], {})
+            outputs = {k: manifest.out_dir / rel for k, rel in job.outputs.items()}
+            yield FrameResult(job.index, job.where, outputs, True, job.key, entry.get("renderer"),
+                              entry.get("device"), entry.get("worker"), {})
     by_index = {j.index: j for j in todo}
     bar = tqdm(total=len(todo), unit="frame", disable=not progress,
                desc=f"rawk batch ({len(done)} skipped)" if done else "rawk batch")

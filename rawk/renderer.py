@@ -87,7 +87,8 @@ class Renderer:
         # Raw GL entry points come from EGL unless the caller's context has its own loader.
         self.pipeline = Pipeline(self.ctx, default_stages(), gl or RawGL(), strict_gl=strict_gl)
         # submit()/result(): frames whose readback is under way, and pixel buffers to reuse.
-        self._in_flight: deque[tuple[dict[str, Any], list[tuple[moderngl.Buffer, _Layout]]]] = deque()
+        self._in_flight: deque[tuple[dict[str, Any], list[tuple[moderngl.Buffer, _Layout]]]]
+        self._in_flight = deque()
         self._spare: list[moderngl.Buffer] = []
         self.resize(width, height)
 
