@@ -251,7 +251,12 @@ class Pipeline:
         key = (tuple(t.glo for t in colors), depth.glo if depth else None)
         fbo = self._fbos.get(key)
         if fbo is None:
-            fbo = self.ctx.framebuffer(list(colors), depth)
+            try:
+                fbo = self.ctx.framebuffer(list(colors), depth)
+            except moderngl.Error as e:   # incomplete: a format this driver cannot render to
+                formats = ", ".join(f"{t.components}x{t.dtype}" for t in colors)
+                raise ContextError(f"framebuffer over ({formats}) is incomplete on "
+                                   f"{self.ctx.info['GL_RENDERER']}: {e}") from None
             if depth is not None and depth.glo in self._stencil:
                 bound = self.ctx.fbo or self._outer
                 self.gl.framebuffer_texture(fbo.glo, self.gl.STENCIL_ATTACHMENT, depth.glo)

@@ -64,3 +64,47 @@ def test_renderer_close_frees_everything(gl_ctx):
     r.close()
     r.close()                                              # idempotent
     assert gl_ctx.error == "GL_NO_ERROR"
+
+
+def test_no_egl_and_no_gl33_are_one_line_context_errors(monkeypatch):
+    import moderngl
+
+    from rawk import context
+
+    def no_egl(**kw):
+        raise Exception("libEGL.so.1 not loaded")
+    monkeypatch.setattr(moderngl, "create_standalone_context", no_egl)
+    with pytest.raises(rawk.ContextError, match=r"^EGL is missing: .*libegl1 and libgl1-mesa-dri") as e:
+        context.create_headless()
+    assert "\n" not in str(e.value)
+
+    class OldContext:
+        version_code = 310
+        info = {"GL_VERSION": "3.1 Mesa"}
+        def release(self):
+            pass
+    monkeypatch.setattr(moderngl, "create_standalone_context", lambda **kw: OldContext())
+    with pytest.raises(rawk.ContextError, match=r"OpenGL 3.3 is required but the driver offers 3.1 Mesa"):
+        context.create_headless()
+
+
+@pytest.mark.parametrize("failure", ["texture", "framebuffer"])
+def test_out_of_memory_and_incomplete_framebuffers_leave_the_renderer_usable(gl_ctx, monkeypatch, failure):
+    """Allocation failures (out of GPU memory on a huge viewport) and incomplete framebuffers
+    are ContextErrors; the next render with sane settings works."""
+    import moderngl
+    scene = small_scene()
+    with rawk.Renderer(16, 16, ctx=gl_ctx) as r:
+        good = r.render(scene).hdr
+        r.resize(24, 16)                                 # new targets must be made
+        real = getattr(type(gl_ctx), failure)
+
+        def fail(self, *a, **kw):
+            raise moderngl.Error("GL_OUT_OF_MEMORY" if failure == "texture" else "the framebuffer is not complete")
+        monkeypatch.setattr(type(gl_ctx), failure, fail)
+        with pytest.raises(rawk.ContextError, match="could not allocate|incomplete"):
+            r.render(scene)
+        monkeypatch.setattr(type(gl_ctx), failure, real)
+        r.resize(16, 16)
+        np.testing.assert_array_equal(r.render(scene).hdr, good)
+    assert gl_ctx.error == "GL_NO_ERROR"
