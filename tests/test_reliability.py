@@ -108,3 +108,20 @@ def test_out_of_memory_and_incomplete_framebuffers_leave_the_renderer_usable(gl_
         r.resize(16, 16)
         np.testing.assert_array_equal(r.render(scene).hdr, good)
     assert gl_ctx.error == "GL_NO_ERROR"
+
+
+def test_a_shadow_pool_that_cannot_be_allocated_is_a_context_error(gl_ctx, monkeypatch):
+    import moderngl
+    scene = small_scene()
+    scene.lights[0].shadows = True
+    with rawk.Renderer(16, 16, ctx=gl_ctx) as r:
+        real = type(gl_ctx).texture_array
+
+        def fail(self, *a, **kw):
+            raise moderngl.Error("GL_OUT_OF_MEMORY")
+        monkeypatch.setattr(type(gl_ctx), "texture_array", fail)
+        with pytest.raises(rawk.ContextError, match="could not allocate 1 cube shadow maps.*lower shadow.cache_mb"):
+            r.render(scene)
+        monkeypatch.setattr(type(gl_ctx), "texture_array", real)
+        assert r.render(scene).stats["shadow_maps_rendered"] == 1
+    assert gl_ctx.error == "GL_NO_ERROR"

@@ -25,7 +25,7 @@ from typing import Callable
 import moderngl
 import numpy as np
 
-from ..errors import SettingsError
+from ..errors import ContextError, SettingsError
 from ..gpu_scene import LIGHT_ATTRS, pack_lights
 from .base import Stage
 
@@ -38,6 +38,10 @@ NEAR = 1e-4      # near plane of the cube faces, in units of the light's extent
 
 def _cube_bytes(resolution: int, bits: int) -> int:
     return 6 * resolution * resolution * bits // 8
+
+
+def _pool_bytes(resolution: int, bits: int, capacity: int) -> int:
+    return capacity * _cube_bytes(resolution, bits)
 
 
 @dataclass
@@ -64,8 +68,13 @@ class ShadowPool:
     def __init__(self, ctx: moderngl.Context, gl, resolution: int, bits: int, capacity: int) -> None:
         self.ctx, self.gl = ctx, gl
         self.resolution, self.bits, self.capacity = resolution, bits, capacity
-        self.texture = ctx.texture_array((resolution, resolution, 6 * capacity), 1,
-                                         dtype="nu2" if bits == 16 else "f4")
+        try:
+            self.texture = ctx.texture_array((resolution, resolution, 6 * capacity), 1,
+                                             dtype="nu2" if bits == 16 else "f4")
+        except moderngl.Error as e:
+            raise ContextError(f"could not allocate {capacity} cube shadow maps of {resolution}^2 at "
+                               f"{bits} bits ({_pool_bytes(resolution, bits, capacity) / 2**20:.0f} MiB): {e}; "
+                               "lower shadow.cache_mb or shadow.resolution") from None
         self.texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.texture.repeat_x = self.texture.repeat_y = False
         # moderngl cannot attach array layers, and detect_framebuffer() of such a framebuffer
@@ -83,7 +92,7 @@ class ShadowPool:
 
     @property
     def nbytes(self) -> int:
-        return self.capacity * _cube_bytes(self.resolution, self.bits)
+        return _pool_bytes(self.resolution, self.bits, self.capacity)
 
     def use_layer(self, layer: int) -> moderngl.Framebuffer:
         self.gl.framebuffer_texture_layer(self.layer.glo, self.gl.COLOR_ATTACHMENT0,
