@@ -126,16 +126,21 @@ def _settings(args):
 def _render(args) -> int:
     import json
 
-    from .outputs import write_all
+    from .outputs import require_exr, write_all
     from .renderer import Renderer
 
     settings = _settings(args)
     scene = _load_scene(args.scene)
-    for name in ("output", "hdr", "depth"):   # fail on a bad suffix before rendering
+    allowed = {"output": {".png"}, "hdr": {".npy", ".exr"}, "depth": {".npy", ".exr"}}
+    for name, suffixes in allowed.items():   # fail on a bad output before rendering
         value = getattr(args, name)
-        if value and Path(value).suffix.lower() not in {".png"} | ({".npy", ".exr"} if name != "output" else set()):
-            raise RawkError(f"--{name if name != 'output' else 'output'} {value}: expected "
-                            + (".png" if name == "output" else ".npy or .exr"))
+        if not value:
+            continue
+        suffix = Path(value).suffix.lower()
+        if suffix not in suffixes:
+            raise RawkError(f"--{name} {value}: expected {' or '.join(sorted(suffixes))}")
+        if suffix == ".exr":
+            require_exr()
     if args.reference:
         from .reference import render_reference
         frame = render_reference(scene, args.width, args.height, settings=settings)

@@ -143,9 +143,10 @@ class GpuScene:
             if data.nbytes:
                 self.light_vbo.write(data.tobytes())
             return
+        old = self.light_vbo.size if self.light_vbo is not None else 0
         self._release_light_vbo()
         # Grow geometrically so a scene that keeps adding lights does not reallocate each time.
-        size = max(4, data.nbytes, 2 * (self.light_vbo.size if self.light_vbo else 0))
+        size = max(4, data.nbytes, 2 * old)
         self.light_vbo = self.ctx.buffer(reserve=size)
         if data.nbytes:
             self.light_vbo.write(data.tobytes())

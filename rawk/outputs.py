@@ -27,11 +27,17 @@ def encode(path: Path, array: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
-def _encode_exr(array: np.ndarray) -> bytes:
+def require_exr() -> None:
+    """Fail before rendering when an .exr output cannot be written."""
     try:
-        import OpenEXR
+        import OpenEXR  # noqa: F401
     except ImportError:
         raise RawkError("writing .exr needs OpenEXR: pip install 'rawk[exr]'") from None
+
+
+def _encode_exr(array: np.ndarray) -> bytes:
+    require_exr()
+    import OpenEXR
     channels = {"RGB": array} if array.ndim == 3 else {"Z": array}
     with tempfile.NamedTemporaryFile(suffix=".exr") as tmp:
         OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION}, channels).write(tmp.name)
@@ -45,8 +51,9 @@ def _umask() -> int:
 
 
 def write_all(outputs: dict[Path, np.ndarray]) -> None:
-    """Encode every output first, then move each into place atomically; on any failure
-    nothing new is left behind (files that existed before keep their old contents)."""
+    """Encode every output first (a bad format or a failed encode writes nothing), then move
+    each into place atomically: every file is whole, old or new. (A failure between two
+    renames can leave the first new and the second old.)"""
     write_files({Path(p): encode(Path(p), a) for p, a in outputs.items()})
 
 

@@ -183,7 +183,8 @@ class Pipeline:
         self.stats: dict = {}
         self.size = (0, 0)
         # What to bind when ours go away (a standalone context starts with none bound).
-        self._outer = ctx.fbo or ctx.detect_framebuffer(0)
+        bound = ctx.fbo
+        self._outer = bound if isinstance(bound, moderngl.Framebuffer) else ctx.detect_framebuffer(0)
         self._prime_timers()
         max_size = ctx.info["GL_MAX_TEXTURE_SIZE"]
         vp = ctx.info.get("GL_MAX_VIEWPORT_DIMS", (max_size, max_size))
@@ -309,23 +310,31 @@ class Pipeline:
         self._allocate(wanted, (w, h))
         self.size = (w, h)
         io = FrameIO(self, scene, settings, view)
-        outer = self.ctx.fbo or self._outer   # the caller's framebuffer, bound again after
+        outer = self.ctx.fbo
+        if not isinstance(outer, moderngl.Framebuffer) or outer in self._fbos.values():   # the caller's, never ours
+            outer = self._outer
         self.written = set()
-        for stage in active:
-            writes = stage.writes(settings)
-            self.in_place = {s for s in writes if s in stage.reads(settings) and s in self.written}
-            self.running = frozenset(writes)
-            with self.timers.time(stage.name):
-                stage.execute(io)
-            if self.strict_gl:
-                self.check_gl(stage.name)
-            self.running = frozenset()
-            for slot in self.in_place:   # the new contents become the slot's
-                self.textures[slot], self.textures[slot + BACK] = self.textures[slot + BACK], self.textures[slot]
-            self.in_place = set()
-            self.written.update(writes)
-        self.timers.end_frame()
-        outer.use()
+        try:
+            for stage in active:
+                writes = stage.writes(settings)
+                self.in_place = {s for s in writes if s in stage.reads(settings) and s in self.written}
+                self.running = frozenset(writes)
+                with self.timers.time(stage.name):
+                    stage.execute(io)
+                if self.strict_gl:
+                    self.check_gl(stage.name)
+                for slot in self.in_place:   # the new contents become the slot's
+                    self.textures[slot], self.textures[slot + BACK] = self.textures[slot + BACK], self.textures[slot]
+                self.in_place, self.running = set(), frozenset()
+                self.written.update(writes)
+        finally:
+            # Also after a failed stage: the caller's framebuffer and the default GL state.
+            self.timers.end_frame()
+            self.in_place, self.running = set(), frozenset()
+            self.gl.stencil(False)
+            self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+            self.ctx.blend_equation = moderngl.FUNC_ADD
+            outer.use()
         self.stats = io.stats
         return [s.name for s in active]
 

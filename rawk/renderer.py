@@ -85,7 +85,12 @@ class Renderer:
         self._own_ctx = ctx is None
         self.ctx = ctx or create_headless(gpu)
         # Raw GL entry points come from EGL unless the caller's context has its own loader.
-        self.pipeline = Pipeline(self.ctx, default_stages(), gl or RawGL(), strict_gl=strict_gl)
+        try:
+            self.pipeline = Pipeline(self.ctx, default_stages(), gl or RawGL(), strict_gl=strict_gl)
+        except BaseException:
+            if self._own_ctx:        # __exit__ never runs for a half-made renderer
+                self.ctx.release()
+            raise
         # submit()/result(): frames whose readback is under way, and pixel buffers to reuse.
         self._in_flight: deque[tuple[dict[str, Any], list[tuple[moderngl.Buffer, _Layout]]]]
         self._in_flight = deque()

@@ -98,7 +98,8 @@ class ProgramCache:
     def get(self, vertex: str, fragment: str | None = None, geometry: str | None = None,
             defines: Mapping[str, object] | None = None, varyings: tuple[str, ...] = ()) -> moderngl.Program:
         defines = dict(defines or {})
-        key = (vertex, fragment, geometry, tuple(sorted((k, _define_value(v)) for k, v in defines.items())))
+        key = (vertex, fragment, geometry, tuple(sorted((k, _define_value(v)) for k, v in defines.items())),
+               tuple(varyings))
         prog = self._cache.get(key)
         if prog is None:
             sources, files = {}, {}

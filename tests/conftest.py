@@ -8,6 +8,13 @@ import rawk
 from rawk.context import create_headless
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _private_cache(tmp_path_factory):
+    """shadow.path=auto remembers its calibration: keep it out of the user's ~/.cache."""
+    import os
+    os.environ["RAWK_CACHE_DIR"] = str(tmp_path_factory.mktemp("rawk-cache"))
+
+
 @pytest.fixture(scope="session")
 def gl_ctx():
     ctx = create_headless()

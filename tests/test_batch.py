@@ -146,7 +146,9 @@ def test_killed_local_worker_loses_and_repeats_nothing(jobs_file, reference, tmp
     assert sorted(r.index for r in results) == list(range(N))
     assert_complete(tmp_path, reference)
     workers = {e["worker"] for e in manifest(tmp_path)}
-    assert killed in workers and len(workers) == 3   # a replacement took the killed one's place
+    # The killed worker may have sent all it held before it died; then no replacement is
+    # needed and the survivor finishes. Either way nothing is lost or repeated (above).
+    assert killed in workers and len(workers) >= 2
 
 
 def test_killed_ray_actor_is_restarted(ray_cluster, jobs_file, reference, tmp_path):

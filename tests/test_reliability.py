@@ -125,3 +125,39 @@ def test_a_shadow_pool_that_cannot_be_allocated_is_a_context_error(gl_ctx, monke
         monkeypatch.setattr(type(gl_ctx), "texture_array", real)
         assert r.render(scene).stats["shadow_maps_rendered"] == 1
     assert gl_ctx.error == "GL_NO_ERROR"
+
+
+def test_a_failed_frame_leaves_the_callers_framebuffer_and_gl_state(gl_ctx):
+    scene = small_scene()
+    scene.lights[0].shadows = True
+    tex = gl_ctx.texture((4, 4), 4)
+    mine = gl_ctx.framebuffer([tex])
+    mine.use()
+    with rawk.Renderer(16, 16, ctx=gl_ctx) as r:
+        r.settings = rawk.Settings(**{"shadow.resolution": 4096, "shadow.cache_mb": 1})
+        with pytest.raises(rawk.SettingsError):
+            r.render(scene)                        # fails in the shadow stage, after geometry
+        assert gl_ctx.fbo is mine
+        r.settings = rawk.Settings()
+        r.render(scene)
+        assert gl_ctx.fbo is mine
+    gl_ctx.detect_framebuffer(0).use()
+    mine.release()
+    tex.release()
+    assert gl_ctx.error == "GL_NO_ERROR"
+
+
+def test_a_new_light_never_inherits_a_removed_lights_map(gl_ctx):
+    scene = small_scene()
+    old = scene.lights[0]
+    old.shadows = True
+    settings = rawk.Settings(**{"shadow.updates_per_frame": 0})   # re-renders wait for ever
+    with rawk.Renderer(16, 16, settings=settings, ctx=gl_ctx) as r:
+        r.render(scene)
+        scene.remove(old)
+        del old                                   # its id is free for the new light
+        scene.add_light(rawk.PointLight(position=(1.5, 1, 0), radius=3, shadows=True))
+        frame = r.render(scene)
+    assert frame.stats["shadow_maps_rendered"] == 1        # a first render is never deferred
+    with rawk.Renderer(16, 16, settings=settings, ctx=gl_ctx) as fresh:
+        np.testing.assert_array_equal(frame.hdr, fresh.render(scene).hdr)

@@ -48,6 +48,7 @@ def _pool_bytes(resolution: int, bits: int, capacity: int) -> int:
 class Slot:
     index: int
     light_id: int = -1
+    light: object = None     # held, so a removed light's id cannot be reused by a new one
     signature: tuple = ()
     last_used: int = -1
     distance: float = 0.0
@@ -257,7 +258,7 @@ class ShadowStage(Stage):
                     if slot.light_id >= 0:
                         stats["evictions"] += 1
                         by_light.pop(slot.light_id, None)
-                    slot.light_id, slot.signature = id(light), ()
+                    slot.light_id, slot.light, slot.signature = id(light), light, ()
                     by_light[id(light)] = slot
                 slot.last_used, slot.distance = self.frame, float(distance[i])
                 sig = signature(i)
@@ -330,7 +331,8 @@ def _cache_file() -> Path:
 
 
 def calibrated_path(io, stage: ShadowStage) -> str:
-    """The fastest path on this GPU: measured once with ~36k triangles on all faces at the current
+    """The fastest path on this GPU: measured once (at the resolution of the first use, then
+    reused at every resolution) with ~36k triangles on all faces at the
     resolution, remembered per GL_RENDERER (and driver version) in the user's cache."""
     key = f"{io.ctx.info['GL_RENDERER']} | {io.ctx.info['GL_VERSION']}"
     path = _cache_file()

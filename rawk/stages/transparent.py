@@ -13,6 +13,7 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
+from ..errors import ContextError
 from .base import OVER, Stage, Target
 
 TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map, colour + layer
@@ -78,11 +79,15 @@ class TransparentStage(Stage):
             ranges.append((first, len(rows) - first))
         data = np.asarray(rows, np.float32).reshape(-1, TEXELS * 4) if rows else np.zeros((1, TEXELS * 4), np.float32)
         height = max(1, len(data))
+        limit = io.ctx.info["GL_MAX_TEXTURE_SIZE"]
+        if height > limit:
+            raise ContextError(f"{height} (object, light) pairs for blended objects exceed this GPU's "
+                               f"light-texture limit of {limit}: fewer or smaller lights near glass")
         if self._lights is None or self._lights.height < height:
+            grown = max(height, 2 * (self._lights.height if self._lights else 0), 16)
             if self._lights is not None:
                 self._lights.release()
-            self._lights = io.ctx.texture((TEXELS, max(height, 2 * (self._lights.height if self._lights else 0), 16)),
-                                          4, dtype="f4")
+            self._lights = io.ctx.texture((TEXELS, min(grown, limit)), 4, dtype="f4")
             self._lights.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self._lights.write(data.tobytes(), viewport=(0, 0, TEXELS, len(data)))
         io.stats["transparent_lights"] = len(rows)
