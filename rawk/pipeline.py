@@ -222,8 +222,7 @@ class Pipeline:
                     if target.format == "depth24s8":
                         self._add_stencil(tex)
                 else:
-                    fmt = {"internal_format": 0x8C43} if target.format == "srgba8" else {}
-                    tex = self.ctx.texture((w, h), comps, dtype=dtype, **fmt)
+                    tex = self.ctx.texture((w, h), comps, dtype=dtype)
             except moderngl.Error as e:
                 raise ContextError(f"could not allocate the {w}x{h} {target.format} target "
                                    f"{slot!r} ({e})") from None

@@ -78,3 +78,24 @@ def attenuation(points, center, radii, rotation=np.eye(3)):
 
 def lum(c):
     return c @ np.array([0.2126, 0.7152, 0.0722])
+
+
+def light_sums(p, n, eye, lights, power):
+    """The exact model's per-light sums at points p with normal n (closed form, no shadows):
+    (Σ Att·N·L·C, Σ Att·N·L·(N·H)^n·C, Σ lum(Att·N·L·(N·H)^n·C))."""
+    n = np.asarray(n, np.float64)
+    v = np.asarray(eye) - p
+    v /= np.linalg.norm(v, axis=-1, keepdims=True)
+    diffuse, spec_rgb, spec_lum = np.zeros(p.shape), np.zeros(p.shape), np.zeros(p.shape[:-1])
+    for light in lights:
+        att, _ = attenuation(p, light.position, light.radii, light.rotation_matrix())
+        l = np.asarray(light.position) - p
+        l /= np.linalg.norm(l, axis=-1, keepdims=True)
+        hv = l + v
+        hv /= np.linalg.norm(hv, axis=-1, keepdims=True)
+        lobe = np.maximum(hv @ n, 0) ** power
+        a = (att * np.maximum(l @ n, 0))[..., None] * np.asarray(light.color) * light.intensity
+        diffuse += a
+        spec_rgb += a * lobe[..., None]
+        spec_lum += lum(a * lobe[..., None])
+    return diffuse, spec_rgb, spec_lum

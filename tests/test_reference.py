@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import trimesh
-from conftest import attenuation, pixel_rays, plane_hits
+from conftest import attenuation, light_sums, pixel_rays, plane_hits
 
 import rawk
 import rawk.reference
@@ -29,20 +29,8 @@ def closed_form(camera, w, h, lights, albedo, specular=(0, 0, 0), power=16.0, am
     """The exact model on the plane y = 0 with shading normal `normal` (nan off the plane)."""
     rays = pixel_rays(camera["position"], camera["target"], camera["up"], camera["fov_y"], w, h)
     p, _ = plane_hits(camera["position"], rays)
-    n = np.asarray(normal)
-    v = np.asarray(camera["position"]) - p
-    v /= np.linalg.norm(v, axis=-1, keepdims=True)
-    light_sum = np.zeros(p.shape)
-    for light in lights:
-        att, _ = attenuation(p, light.position, light.radii, light.rotation_matrix())
-        l = np.asarray(light.position) - p
-        l /= np.linalg.norm(l, axis=-1, keepdims=True)
-        n_dot_l = np.maximum(l @ n, 0)
-        hv = l + v
-        hv /= np.linalg.norm(hv, axis=-1, keepdims=True)
-        lobe = np.maximum(hv @ n, 0) ** power
-        weight = (att * n_dot_l)[..., None] * np.asarray(light.color) * light.intensity
-        light_sum += weight * (np.asarray(albedo) + lobe[..., None] * np.asarray(specular))
+    diffuse, spec_rgb, _ = light_sums(p, normal, camera["position"], lights, power)
+    light_sum = diffuse * np.asarray(albedo) + spec_rgb * np.asarray(specular)
     return np.asarray(ambient) * np.asarray(albedo) + light_sum
 
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import attenuation, lum, pixel_rays, plane_hits
+from conftest import attenuation, light_sums, lum, pixel_rays, plane_hits
 
 import rawk
 from rawk.meshes import primitive
@@ -24,25 +24,7 @@ def exact_plane(camera, w, h, lights, albedo, specular=0.0, power=16.0, ambient=
     """The exact model on the plane y = 0 (N = +y): (radiance, diffuse sums, spec terms)."""
     rays = pixel_rays(camera["position"], camera["target"], camera["up"], camera["fov_y"], w, h)
     p, _ = plane_hits(camera["position"], rays)
-    n = np.array([0.0, 1.0, 0.0])
-    v = np.asarray(camera["position"]) - p
-    v /= np.linalg.norm(v, axis=-1, keepdims=True)
-    diffuse = np.zeros(p.shape)
-    spec_rgb = np.zeros(p.shape)
-    spec_lum = np.zeros(p.shape[:2])
-    for light in lights:
-        att, _ = attenuation(p, light.position, light.radii, light.rotation_matrix())
-        l = np.asarray(light.position) - p
-        l /= np.linalg.norm(l, axis=-1, keepdims=True)
-        n_dot_l = np.maximum(l @ n, 0)
-        hv = l + v
-        hv /= np.linalg.norm(hv, axis=-1, keepdims=True)
-        s = np.maximum(hv @ n, 0) ** power
-        c = np.asarray(light.color) * light.intensity
-        a = (att * n_dot_l)[..., None] * c
-        diffuse += a
-        spec_rgb += a * s[..., None]
-        spec_lum += lum(a * s[..., None])
+    diffuse, spec_rgb, spec_lum = light_sums(p, (0.0, 1.0, 0.0), camera["position"], lights, power)
     albedo = np.asarray(albedo)
     base = np.asarray(ambient) * albedo + diffuse * albedo
     return base + spec_rgb * specular, diffuse, spec_rgb, spec_lum, base

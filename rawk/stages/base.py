@@ -18,7 +18,6 @@ if TYPE_CHECKING:
 # Bytes per texel, and moderngl (components, dtype) per format.
 FORMATS: dict[str, tuple[int, str, int]] = {
     "rgba8": (4, "f1", 4),
-    "srgba8": (4, "f1", 4),
     "rgba16f": (4, "f2", 8),
     "rgba32f": (4, "f4", 16),
     "r32f": (1, "f4", 4),
@@ -32,7 +31,6 @@ class Target:
     """A texture a stage writes: its format and its size as a fraction of the viewport."""
     format: str
     scale: float = 1.0
-    clear: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
 
     @property
     def is_depth(self) -> bool:
