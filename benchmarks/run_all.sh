@@ -1,25 +1,38 @@
 #!/usr/bin/env bash
 # Every benchmark of BENCHMARKS.md in one go; results as JSON lines under DIR.
-#   benchmarks/run_all.sh DIR
+#   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass demo trade peer batch)
+# RAWK_STEP_TIMEOUT (seconds, default 900) bounds each step, so one slow step cannot
+# cost the others their results.
 set -uo pipefail
-out=${1:?usage: benchmarks/run_all.sh DIR}
+out=${1:?usage: benchmarks/run_all.sh DIR [STEP ...]}
+shift
+steps=${*:-light shadow skin glass demo trade peer batch}
 mkdir -p "$out"
 here=$(cd "$(dirname "$0")" && pwd)
 export PYTHONUNBUFFERED=1
+t=${RAWK_STEP_TIMEOUT:-900}
+want() { [[ " $steps " == *" $1 "* ]]; }
 python3 - <<'PY' | tee "$out/machine.json"
 import json, datetime, subprocess, rawk
 with rawk.Renderer(1, 1) as r:
     info = {k: r.ctx.info[k] for k in ("GL_VENDOR", "GL_RENDERER", "GL_VERSION")}
 info["date"] = datetime.date.today().isoformat()
 info["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+smi = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version", "--format=csv,noheader"],
+                     capture_output=True, text=True) if __import__("shutil").which("nvidia-smi") else None
+if smi is not None and smi.returncode == 0:
+    info["nvidia_smi"] = smi.stdout.strip()
 print(json.dumps(info))
 PY
-python3 "$here/light_pass.py" --frames 20 --lights 400 1000 | tee "$out/light_pass.jsonl"
-python3 "$here/light_pass.py" --frames 10 --lights 1000 --width 1920 --height 1080 | tee -a "$out/light_pass.jsonl"
-python3 "$here/shadow_paths.py" --frames 8 | tee "$out/shadow_paths.jsonl"
-python3 "$here/skin_post.py" --width 1920 --height 1080 --frames 15 | tee "$out/skin_post.jsonl"
-python3 "$here/glass.py" --width 1280 --height 720 --frames 10 | tee "$out/glass.jsonl"
-python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
-python3 "$here/trade.py" --width 320 --height 180 | tee "$out/trade.jsonl"
-python3 "$here/peer.py" --frames 10 | tee "$out/peer.txt"
-python3 "$here/batch_throughput.py" | tee "$out/batch_throughput.jsonl"
+if want light; then
+  timeout "$t" python3 "$here/light_pass.py" --frames 20 --lights 400 1000 | tee "$out/light_pass.jsonl"
+  timeout "$t" python3 "$here/light_pass.py" --frames 10 --lights 1000 --width 1920 --height 1080 | tee -a "$out/light_pass.jsonl"
+fi
+want shadow && timeout "$t" python3 "$here/shadow_paths.py" --frames 8 | tee "$out/shadow_paths.jsonl"
+want skin && timeout "$t" python3 "$here/skin_post.py" --width 1920 --height 1080 --frames 15 | tee "$out/skin_post.jsonl"
+want glass && timeout "$t" python3 "$here/glass.py" --width 1280 --height 720 --frames 10 | tee "$out/glass.jsonl"
+want demo && timeout "$t" python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
+want trade && timeout "$t" python3 "$here/trade.py" --width 320 --height 180 | tee "$out/trade.jsonl"
+want peer && timeout "$t" python3 "$here/peer.py" --frames 10 --shadows | tee "$out/peer.txt"
+want batch && timeout "$t" python3 "$here/batch_throughput.py" | tee "$out/batch_throughput.jsonl"
+exit 0
