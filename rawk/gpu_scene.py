@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from .scene import Scene
+from .scene import Scene, last_stamp
 
 # Interleaved vertex layout: position, normal, texcoord, colour.
 VERTEX_FORMAT = "3f 3f 2f 3f"
@@ -43,6 +43,49 @@ class DrawItem:
     opacity: float
     instance: object          # the MeshInstance (its version tells the shadow cache it moved)
     sphere: np.ndarray        # world bounding sphere (cx, cy, cz, r)
+
+
+@dataclass
+class Batch:
+    """Consecutive instances of one mesh with one texture and material kind: one draw."""
+    mesh: GpuMesh
+    texture: moderngl.Texture
+    kind: str
+    first: int
+    count: int
+
+
+@dataclass
+class Opaque:
+    """The opaque and skin items in draw order (grouped into batches), with the arrays the
+    per-frame work needs precomputed: it changes only when the items do."""
+    items: list[DrawItem]
+    batches: list[Batch]
+    models: np.ndarray       # (N, 4, 4) float64
+    materials: np.ndarray    # (N, 2, 4) float32: albedo rgb + 0, specular rgb + power
+    spheres: np.ndarray      # (N, 4) world bounding spheres
+
+    @classmethod
+    def build(cls, items: list[DrawItem], kind_order: dict[str, int]) -> "Opaque":
+        items = [it for it in items if it.kind != "transparent"]
+        # A stable sort keeps the scene's order inside a batch; kinds first so the stencil
+        # reference changes once per kind.
+        items.sort(key=lambda it: (kind_order[it.kind], id(it.mesh), it.texture.glo))
+        batches: list[Batch] = []
+        for i, it in enumerate(items):
+            last = batches[-1] if batches else None
+            if last and last.mesh is it.mesh and last.texture is it.texture and last.kind == it.kind:
+                last.count += 1
+            else:
+                batches.append(Batch(it.mesh, it.texture, it.kind, i, 1))
+        n = len(items)
+        materials = np.zeros((n, 2, 4), np.float32)
+        for i, it in enumerate(items):
+            materials[i, 0, :3] = it.albedo
+            materials[i, 1] = (*it.specular, it.power)
+        return cls(items, batches,
+                   np.array([it.model for it in items]).reshape(n, 4, 4),
+                   materials, np.array([it.sphere for it in items]).reshape(n, 4))
 
 
 def bounding_sphere(geometry, model: np.ndarray) -> np.ndarray:
@@ -79,6 +122,14 @@ class GpuScene:
         self._light_vaos: dict[int, moderngl.VertexArray] = {}
         self.items: list[DrawItem] = []
         self._instances: dict[int, tuple] = {}   # id -> (instance, versions, items, uids, textures)
+        self._sync_key: tuple | None = None
+        self._opaque: Opaque | None = None
+
+    def opaque(self, kind_order: dict[str, int]) -> Opaque:
+        """This frame's opaque and skin items as batches (rebuilt when the items change)."""
+        if self._opaque is None:
+            self._opaque = Opaque.build(self.items, kind_order)
+        return self._opaque
 
     # -- meshes ---------------------------------------------------------------------------
     def _mesh(self, geometry) -> GpuMesh:
@@ -184,7 +235,11 @@ class GpuScene:
 
     def sync(self, scene: Scene) -> None:
         """Upload what changed, release what is gone, and build this frame's draw list.
-        An instance whose (and whose materials') version is unchanged reuses its items."""
+        An instance whose (and whose materials') version is unchanged reuses its items; when
+        no object anywhere changed since the last sync, nothing is looked at."""
+        sync_key = (id(scene), scene.structure_version, last_stamp())
+        if sync_key == self._sync_key:
+            return
         items, used_meshes, used_tex, cache = [], set(), set(), {}
         for inst in scene.meshes:
             key = (inst.version,) + tuple(m.version for m in inst.part_materials())
@@ -205,7 +260,9 @@ class GpuScene:
         for key in [k for k in self.textures if k not in used_tex]:
             self.textures.pop(key)[1].release()
         self.items = items
+        self._opaque = None
         self._sync_lights(scene)
+        self._sync_key = sync_key
 
     @property
     def nbytes(self) -> int:
@@ -232,3 +289,5 @@ class GpuScene:
         self._light_key = None
         self.items = []
         self._instances = {}
+        self._opaque = None
+        self._sync_key = None

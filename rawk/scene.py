@@ -42,6 +42,18 @@ Vec3 = tuple[float, float, float]
 
 # One counter for every object: a later change always has a larger version.
 _stamps = itertools.count(1)
+_last_stamp = 0
+
+
+def _stamp() -> int:
+    global _last_stamp
+    _last_stamp = next(_stamps)
+    return _last_stamp
+
+
+def last_stamp() -> int:
+    """The newest version stamped on any object: unchanged means nothing anywhere changed."""
+    return _last_stamp
 
 # Scene files this large are certainly not hand-written scenes; refuse before parsing.
 _MAX_SCENE_FILE_BYTES = 64 * 2**20
@@ -253,7 +265,7 @@ class Versioned:
             raise FieldError(owner, e.field or field, e.what, e.suffix) from None
         for name, value in new.items():
             object.__setattr__(self, name, value)
-        object.__setattr__(self, "version", next(_stamps))
+        object.__setattr__(self, "version", _stamp())
 
     def _check(self, values: dict[str, Any]) -> None:
         """Check relations between fields; raise _Invalid(..., field=name) if broken."""
@@ -597,7 +609,7 @@ class Scene(Versioned):
                  background=(0.0, 0.0, 0.0), settings: Mapping[str, Any] | None = None):
         object.__setattr__(self, "_meshes", [])
         object.__setattr__(self, "_lights", [])
-        object.__setattr__(self, "structure_version", next(_stamps))
+        object.__setattr__(self, "structure_version", _stamp())
         super().__init__(camera=camera, ambient=ambient, background=background, settings=settings)
 
     @property
@@ -639,7 +651,7 @@ class Scene(Versioned):
 
     def _append(self, items: list, obj: Any) -> None:
         items.append(obj)
-        object.__setattr__(self, "structure_version", next(_stamps))
+        object.__setattr__(self, "structure_version", _stamp())
 
     def remove(self, obj: MeshInstance | Light) -> None:
         """Take a mesh instance or light out of the scene."""
@@ -647,10 +659,28 @@ class Scene(Versioned):
             for i, item in enumerate(items):
                 if item is obj:
                     del items[i]
-                    object.__setattr__(self, "structure_version", next(_stamps))
+                    object.__setattr__(self, "structure_version", _stamp())
                     return
         raise SceneError(f"remove: {type(obj).__name__} {getattr(obj, 'name', '')!r} is not in "
                          "this scene")
+
+    def _derived(self) -> tuple[frozenset[str], tuple[Light, ...]]:
+        # What stages ask of the scene every frame, recomputed only after anything changed.
+        stamp = last_stamp()
+        if getattr(self, "_derived_stamp", None) != stamp:
+            kinds = frozenset(m.kind for inst in self._meshes for m in inst.part_materials())
+            casting = tuple(l for l in self._lights if l.shadows and l.intensity > 0 and any(l.color))
+            self._derived_value = (kinds, casting)
+            self._derived_stamp = stamp
+        return self._derived_value
+
+    def material_kinds(self) -> frozenset[str]:
+        """The material kinds ("opaque", "skin", "transparent") the scene's parts are drawn with."""
+        return self._derived()[0]
+
+    def shadow_casting_lights(self) -> tuple[Light, ...]:
+        """The lights with ``shadows`` on that give any light, in scene order."""
+        return self._derived()[1]
 
     def bounds(self) -> np.ndarray | None:
         """World-space (2, 3) min/max over all meshes (conservative), or None without meshes."""

@@ -3,17 +3,16 @@
 // material colours the resolve pass needs (albedo for ambient + diffuse, specular colour),
 // and the material id (geometry.py MATERIAL_ID) for passes that select pixels by material.
 // ---------------------------------------------------------------------------------------
-uniform vec3 u_albedo;
-uniform vec3 u_specular;
-uniform float u_power;
 uniform float u_material;     // material id, exact in the fp16 target
-uniform bool u_mirrored;      // the model matrix flips handedness, and with it the winding
 uniform sampler2D s_albedo;   // sRGB8_ALPHA8: the hardware decodes to linear
 
 in vec3 v_position;
 in vec3 v_normal;
 in vec2 v_uv;
 in vec3 v_color;
+flat in vec3 v_albedo;
+flat in vec4 v_specular;      // rgb specular colour, a power
+flat in int v_mirrored;
 
 layout(location = 0) out vec4 o_normal;    // xyz view-space normal, w specular power
 layout(location = 1) out vec4 o_albedo;    // rgb linear albedo, a material id
@@ -26,10 +25,10 @@ void main() {
     // Opposite vertex normals can interpolate to zero: fall back to the face normal.
     n = len > 1e-12 ? n / len : normalize(cross(dFdx(v_position), dFdy(v_position)));
     // Two-sided: imported models are not reliably closed, so a back face shows its back.
-    if (gl_FrontFacing == u_mirrored) n = -n;
-    o_normal = vec4(n, u_power);
-    o_albedo = vec4(u_albedo * v_color * texture(s_albedo, v_uv).rgb, u_material);
-    o_specular = vec4(u_specular, 1.0);
+    if (gl_FrontFacing == (v_mirrored != 0)) n = -n;
+    o_normal = vec4(n, v_specular.a);
+    o_albedo = vec4(v_albedo * v_color * texture(s_albedo, v_uv).rgb, u_material);
+    o_specular = vec4(v_specular.rgb, 1.0);
     // 1/w from the rasteriser is the view depth of a perspective projection, exact to fp32;
     // interpolating -v_position.z over a kilometre-wide triangle is off by ~2e-4.
     o_depth = 1.0 / gl_FragCoord.w;

@@ -9,6 +9,7 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
+from ..errors import ContextError
 from .base import Stage, Target
 
 # Material ids in the stencil and in gbuffer.albedo.a (exact in fp16). 0 is also what the
@@ -16,6 +17,14 @@ from .base import Stage, Target
 MATERIAL_ID = {"opaque": 0, "skin": 1}
 
 GL_ALWAYS, GL_KEEP, GL_REPLACE = 0x0207, 0x1E00, 0x1E01
+
+
+# Per instance, INSTANCE_TEXELS RGBA32F texels of the instance texture (gbuffer.vert reads
+# them by gl_InstanceID): model-view columns 0-3, normal-matrix columns 0-2 (w unused),
+# albedo + mirrored flag, specular + power. A texture, not vertex attributes, because GL 3.3
+# has no base instance: one upload serves every batch, each draw passes its first row.
+INSTANCE_TEXELS = 9
+INSTANCES_PER_ROW = 113      # 1017 texels: under GL 3.3's minimum texture size of 1024
 
 
 class GeometryStage(Stage):
@@ -28,34 +37,69 @@ class GeometryStage(Stage):
         "zbuffer": Target("depth24s8"),          # hardware depth test; stencil = material id
     }
 
+    def __init__(self) -> None:
+        self._instances: moderngl.Texture | None = None
+
     def writes(self, settings):
         return self.OUTPUTS
 
+    @property
+    def nbytes(self) -> int:
+        t = self._instances
+        return t.width * t.height * 16 if t is not None else 0
+
+    def release(self) -> None:
+        if self._instances is not None:
+            self._instances.release()
+            self._instances = None
+
+    def _upload(self, io, opaque) -> None:
+        """Every instance's matrices and material into the instance texture, in one write."""
+        n = len(opaque.items)
+        rows = -(-n // INSTANCES_PER_ROW)
+        mv = io.view.view @ opaque.models
+        data = np.zeros((rows * INSTANCES_PER_ROW, INSTANCE_TEXELS, 4), np.float32)
+        data[:n, 0:4, :] = mv.transpose(0, 2, 1)                 # columns
+        data[:n, 4:7, :3] = np.linalg.inv(mv[:, :3, :3])         # rows of the inverse =
+        data[:n, 7:9] = opaque.materials                         # columns of its transpose
+        data[:n, 7, 3] = np.linalg.det(mv[:, :3, :3]) < 0
+        width = INSTANCES_PER_ROW * INSTANCE_TEXELS
+        limit = io.ctx.info["GL_MAX_TEXTURE_SIZE"]
+        if rows > limit:
+            raise ContextError(f"{n} opaque mesh parts exceed this GPU's instance-texture limit of "
+                               f"{limit * INSTANCES_PER_ROW}")
+        if self._instances is None or self._instances.height < rows:
+            grown = min(max(rows, 2 * (self._instances.height if self._instances else 0), 4), limit)
+            self.release()
+            self._instances = io.ctx.texture((width, grown), 4, dtype="f4")
+            self._instances.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self._instances.write(data.tobytes(), viewport=(0, 0, width, rows))
+
     def execute(self, io) -> None:
         ctx, view, gl = io.ctx, io.view, io.gl
-        prog = io.programs.get("geometry/gbuffer.vert", "geometry/gbuffer.frag")
+        prog = io.programs.get("geometry/gbuffer.vert", "geometry/gbuffer.frag",
+                               defines={"INSTANCES_PER_ROW": INSTANCES_PER_ROW,
+                                        "INSTANCE_TEXELS": INSTANCE_TEXELS})
         fbo = io.framebuffer(["gbuffer.normal", "gbuffer.albedo", "gbuffer.specular", "depth"], "zbuffer")
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         io.clear_stencil(MATERIAL_ID["opaque"])
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
-        io.uniforms(prog, u_proj=view.proj, s_albedo=0)
+        opaque = io.gpu.opaque(MATERIAL_ID)
+        if opaque.items:
+            self._upload(io, opaque)
+            self._instances.use(1)
+        io.uniforms(prog, u_proj=view.proj, s_albedo=0, s_instances=1)
         material = None
-        items = [it for it in io.gpu.items if it.kind != "transparent"]
-        if items:   # every item's matrices at once: per-item numpy calls dominate the CPU time
-            mv = view.view @ np.array([it.model for it in items])
-            normal = np.linalg.inv(mv[:, :3, :3]).transpose(0, 2, 1)
-            mirrored = np.linalg.det(mv[:, :3, :3]) < 0
-        for i, item in enumerate(items):
-            if MATERIAL_ID[item.kind] != material:
-                material = MATERIAL_ID[item.kind]
+        for batch in opaque.batches:
+            if MATERIAL_ID[batch.kind] != material:
+                material = MATERIAL_ID[batch.kind]
                 # Where the depth test passes, the stencil takes the material id.
                 gl.stencil(True, func=GL_ALWAYS, ref=material, op=(GL_KEEP, GL_KEEP, GL_REPLACE))
-            io.uniforms(prog, u_model_view=mv[i], u_normal_matrix=normal[i], u_albedo=item.albedo,
-                        u_specular=item.specular, u_power=item.power, u_material=float(material),
-                        u_mirrored=bool(mirrored[i]))
-            item.texture.use(0)
-            io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
+                io.uniforms(prog, u_material=float(material))
+            io.uniforms(prog, u_first=batch.first)
+            batch.texture.use(0)
+            io.gpu.vao(prog, batch.mesh).render(moderngl.TRIANGLES, instances=batch.count)
         gl.stencil(False)
         ctx.disable(moderngl.DEPTH_TEST)

@@ -28,6 +28,7 @@ import numpy as np
 from ..errors import ContextError, SettingsError
 from ..gpu_scene import LIGHT_ATTRS, pack_lights
 from .base import Stage
+from .geometry import MATERIAL_ID
 
 PATHS = ("gs", "vs", "sixpass")
 SHADOW_LIGHT_FORMAT = "3f 3f 3f 3f 3f 2f"      # gpu_scene's light row + (first layer, extent)
@@ -126,7 +127,7 @@ class ShadowStage(Stage):
         self._auto: str | None = None
 
     def needed(self, scene, settings) -> bool:
-        return any(l.shadows and l.intensity > 0 and any(l.color) for l in scene.lights)
+        return bool(scene.shadow_casting_lights())
 
     @property
     def nbytes(self) -> int:
@@ -216,7 +217,7 @@ class ShadowStage(Stage):
     def execute(self, io) -> None:
         s = io.settings.shadow
         self.frame += 1
-        lights = [l for l in io.scene.lights if l.shadows and l.intensity > 0 and any(l.color)]
+        lights = list(io.scene.shadow_casting_lights())
         spheres = np.array([[*l.position, max(l.radii)] for l in lights], np.float64)
         view = io.view
         vis = _visible(spheres, view.view, view.proj)
@@ -224,8 +225,8 @@ class ShadowStage(Stage):
         spheres = spheres[vis]
         pool = self._ensure_pool(io, max(1, len(lights)))
         path = self.path(io)
-        items = [it for it in io.gpu.items if it.kind != "transparent"]
-        item_spheres = np.array([it.sphere for it in items]) if items else np.zeros((0, 4))
+        opaque = io.gpu.opaque(MATERIAL_ID)
+        items, item_spheres = opaque.items, opaque.spheres
         # Which occluders each light's volume touches (bounding spheres).
         gap = np.linalg.norm(spheres[:, None, :3] - item_spheres[None, :, :3], axis=2)
         touches = gap <= spheres[:, None, 3] + item_spheres[None, :, 3]

@@ -120,7 +120,7 @@ def _uniform_arrays(mode: str, samples: int) -> tuple[bytes, bytes]:
 
 
 def has_skin(scene) -> bool:
-    return any(m.kind == "skin" for inst in scene.meshes for m in inst.part_materials())
+    return "skin" in scene.material_kinds()
 
 
 @dataclass(frozen=True)

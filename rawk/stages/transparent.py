@@ -20,7 +20,7 @@ TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map, co
 
 
 def _is_blended(scene) -> bool:
-    return any(m.kind == "transparent" for inst in scene.meshes for m in inst.part_materials())
+    return "transparent" in scene.material_kinds()
 
 
 class TransparentStage(Stage):
