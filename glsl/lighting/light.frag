@@ -27,6 +27,15 @@ layout(location = 1) out vec4 o_specular;
 #endif
 
 void main() {
+#if COUNT_PIXELS
+    // Measurement only (benchmarks/fill_floor.py): every fragment of every box counts 1.
+    // .gba keep every light input alive (unused inputs would leave the program); only .r is read.
+    o_light = vec4(1.0, g_center + g_to_unit * vec3(1.0) + g_color);
+#if SHADOWS
+    o_light.g += g_shadow.x;
+#endif
+    return;
+#endif
     ivec2 texel = ivec2(gl_FragCoord.xy);
     float depth = texelFetch(s_depth, texel, 0).r;
     if (!(depth > 0.0)) discard;

@@ -48,11 +48,15 @@ class LightingStage(Stage):
                 batch.vao(prog).render(moderngl.POINTS, vertices=batch.count)
         ctx.disable(moderngl.BLEND)
 
+    # True in a subclass that measures coverage (each box's fragments add 1 to light.r).
+    count_pixels = False
+
     def _program(self, io, shadows: bool) -> moderngl.Program:
         s = io.settings
         return io.programs.get("lighting/light.vert", "lighting/light.frag", "lighting/light.geom",
                                defines={"SPECULAR_RGB": s.specular == "rgb", "SHADOWS": shadows,
-                                        "BOUNDS_FULLSCREEN": s.light_bounds == "fullscreen"})
+                                        "BOUNDS_FULLSCREEN": s.light_bounds == "fullscreen",
+                                        "COUNT_PIXELS": self.count_pixels})
 
     def _begin(self, io, prog, fbo) -> None:
         view, ctx = io.view, io.ctx
