@@ -86,6 +86,11 @@ class LightingSettings(_Group):
         "stalls once a pixel's sum exceeds ~2048x a light's contribution; `rgba32f` is exact "
         "to fp32.", presets={"fast": "rgba16f", "balanced": "rgba16f", "reference": "rgba32f"},
         choices=("rgba8", "rgba16f", "rgba32f"))
+    pipeline: str = option(
+        "`prepass` is RawK's light pre-pass (G-buffer, light buffer, resolve); `forward` is "
+        "the baseline it is measured against: each object shaded in one pass looping over "
+        "every light whose volume touches it (exact RGB specular; no screen-space skin).",
+        presets="prepass", choices=("prepass", "forward"))
     light_bounds: str = option(
         "How a light is rasterised: `gs` is the screen box of its ellipsoid built in a geometry "
         "shader (full screen when the camera is inside); `fullscreen` shades every pixel for "

@@ -33,7 +33,7 @@ def lit_plane(height, albedo, w, h, light, ambient, specular=0.0, power=24.0):
     rays = pixel_rays(TOP["position"], TOP["target"], TOP["up"], TOP["fov_y"], w, h)
     t = (height - cam[1]) / rays[..., 1]
     p = cam + t[..., None] * rays
-    att, _ = attenuation(p, light.position, light.radii)
+    att, _ = attenuation(p, light.position, light.radii, light.rotation_matrix())
     l = np.asarray(light.position) - p
     l /= np.linalg.norm(l, axis=-1, keepdims=True)
     v = cam - p
@@ -65,6 +65,23 @@ def test_half_transparent_pane_over_a_lit_plane(render):
     ref = render_reference(scene, w, h).hdr
     assert np.abs(ref[inside] - expected[inside]).max() < 1e-6
     assert frame.stats["transparent_lights"] == 1
+
+
+def test_a_pane_under_a_rotated_ellipsoidal_light(render):
+    # A long, thin, turned light: its footprint on the pane must be the rotated ellipse.
+    scene = floor_scene(ambient=(0, 0, 0))
+    light = scene.add_light(rawk.EllipsoidLight(position=(0.1, 1.3, 0.0), radii=(1.6, 0.8, 0.4),
+                                                rotation=(0, 35, 0), intensity=2.0))
+    scene.add_mesh(primitive("plane", size=[3, 3]), material=glass((0.8, 0.8, 0.8), 0.6, specular=0.3),
+                   transform=transform_matrix((0, 1.0, 0)))
+    w = h = 48
+    frame = render(scene, w, h, **EXACT)
+    pane, p = lit_plane(1.0, (0.8, 0.8, 0.8), w, h, light, scene.ambient, specular=0.3)
+    floor, _ = lit_plane(0.0, (0.7, 0.7, 0.7), w, h, light, scene.ambient)
+    inside = (np.abs(p[..., 0]) < 1.45) & (np.abs(p[..., 2]) < 1.45)
+    expected = 0.6 * pane + 0.4 * floor
+    assert inside.sum() > 300 and pane[inside].max() > 0.3 and (pane[inside] == 0).any()
+    np.testing.assert_allclose(frame.hdr[inside], expected[inside], atol=2e-3)
 
 
 def two_panes(order):

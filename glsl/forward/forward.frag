@@ -1,5 +1,6 @@
 // ---------------------------------------------------------------------------------------
-// Forward lighting of blended objects by the exact model of DESIGN.md (RGB specular, every
+// Forward lighting of blended objects (and, with OPAQUE, of everything under
+// pipeline=forward) by the exact model of DESIGN.md (RGB specular, every
 // light of the object's list, ESM shadows where the light has a map). Deferred lighting
 // cannot light what is not in the depth buffer (Engel, FMX 2011: "a separate lighting path
 // for blended objects, or order-independent transparency").
@@ -32,6 +33,9 @@ in float v_depth;
 layout(location = 0) out vec4 o_color;
 #if WBOIT
 layout(location = 1) out vec4 o_weight;
+#endif
+#if OPAQUE
+layout(location = 1) out float o_depth;   // pipeline=forward: linear view depth, as gbuffer.frag
 #endif
 
 void main() {
@@ -67,5 +71,8 @@ void main() {
     o_weight = vec4(a * w, 0.0, 0.0, a);
 #else
     o_color = vec4(lit, u_opacity);
+#endif
+#if OPAQUE
+    o_depth = v_depth;
 #endif
 }

@@ -8,13 +8,14 @@ from .lighting import LightingStage
 from .resolve import ResolveStage
 from .shadows import ShadowStage
 from .skin import SkinStage
-from .transparent import TransparentStage
+from .transparent import ForwardStage, TransparentStage
 
 
 def default_stages() -> list[Stage]:
-    return [GeometryStage(), ShadowStage(), LightingStage(), ResolveStage(), SkinStage(),
-            TransparentStage(), BloomStage(), DisplayStage(), AntiAliasStage()]
+    # ForwardStage replaces geometry, lighting, resolve and skin under pipeline=forward.
+    return [GeometryStage(), ShadowStage(), LightingStage(), ResolveStage(), ForwardStage(),
+            SkinStage(), TransparentStage(), BloomStage(), DisplayStage(), AntiAliasStage()]
 
 
 __all__ = ["Stage", "Target", "default_stages", "GeometryStage", "ShadowStage", "LightingStage",
-           "ResolveStage", "SkinStage", "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]
+           "ResolveStage", "ForwardStage", "SkinStage", "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]

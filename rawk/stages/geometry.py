@@ -40,6 +40,9 @@ class GeometryStage(Stage):
     def __init__(self) -> None:
         self._instances: moderngl.Texture | None = None
 
+    def needed(self, scene, settings) -> bool:
+        return settings.pipeline == "prepass"
+
     def writes(self, settings):
         return self.OUTPUTS
 

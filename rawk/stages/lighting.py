@@ -21,7 +21,7 @@ class LightingStage(Stage):
         return out
 
     def needed(self, scene, settings) -> bool:
-        return any(l.intensity > 0 and any(l.color) for l in scene.lights)
+        return settings.pipeline == "prepass" and any(l.intensity > 0 and any(l.color) for l in scene.lights)
 
     def execute(self, io) -> None:
         s, view, ctx = io.settings, io.view, io.ctx

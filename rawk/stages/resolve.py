@@ -16,6 +16,9 @@ class ResolveStage(Stage):
     def reads(self, settings):
         return ("gbuffer.albedo", "gbuffer.specular", "depth", "light", "light.specular")
 
+    def needed(self, scene, settings) -> bool:
+        return settings.pipeline == "prepass"
+
     def writes(self, settings):
         return {"hdr": radiance_target(settings)}
 

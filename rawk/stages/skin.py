@@ -151,7 +151,7 @@ class SkinStage(Stage):
         return out
 
     def needed(self, scene, settings) -> bool:
-        return settings.get("sss.mode") != "off" and has_skin(scene)
+        return settings.get("sss.mode") != "off" and settings.pipeline == "prepass" and has_skin(scene)
 
     def execute(self, io) -> None:
         if not io.has("light"):

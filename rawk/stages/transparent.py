@@ -15,6 +15,8 @@ import numpy as np
 
 from ..errors import ContextError
 from .base import OVER, Stage, Target
+from .geometry import MATERIAL_ID
+from .resolve import radiance_target
 
 TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map, colour + layer
 
@@ -70,7 +72,8 @@ class TransparentStage(Stage):
                 for i in np.flatnonzero(near):
                     l = lights[i]
                     rot, radii = np.asarray(l.rotation_matrix()), np.asarray(l.radii, np.float64)
-                    to_unit = (rot / radii).T          # diag(1/r) R^T
+                    # diag(1/r) R^T, sent by columns: the shader's mat3() takes columns.
+                    to_unit = rot / radii              # its transpose: rows = columns
                     layer = layers.get(id(l), -1) if l.shadows else -1
                     unshadowed += l.shadows and layer < 0
                     rows.append(np.concatenate([
@@ -94,6 +97,33 @@ class TransparentStage(Stage):
         io.stats["transparent_unshadowed_lights"] = int(unshadowed)
         return ranges
 
+    def _begin(self, io, prog, items) -> list[tuple[int, int]]:
+        """Upload the items' light lists and bind what the forward shader samples."""
+        ctx, view, s = io.ctx, io.view, io.settings
+        ranges = self._light_rows(io, items)
+        pool = io.shared("shadow.pool")
+        if pool is None and self._no_shadow is None:   # s_shadow must name an array texture
+            self._no_shadow = ctx.texture_array((1, 1, 1), 1, dtype="f4")
+        (pool.texture if pool is not None else self._no_shadow).use(2)
+        self._lights.use(1)
+        eye = np.asarray(view.camera.position, np.float64)
+        io.uniforms(prog, u_view_proj=view.proj @ view.view, u_eye=tuple(map(float, eye)),
+                    u_ambient=tuple(io.scene.ambient), s_albedo=0, s_lights=1, s_shadow=2,
+                    u_shadow_res=float(pool.resolution if pool else 1), u_esm_k=s.shadow.esm_k,
+                    u_bias=s.shadow.bias)
+        return ranges
+
+    @staticmethod
+    def _draw(io, prog, items, ranges, opacity: float | None = None) -> None:
+        for item, (first, count) in zip(items, ranges):
+            normal_matrix = np.linalg.inv(item.model[:3, :3]).T
+            io.uniforms(prog, u_model=item.model, u_normal_matrix=normal_matrix, u_albedo=item.albedo,
+                        u_specular=item.specular, u_power=item.power,
+                        u_opacity=item.opacity if opacity is None else opacity,
+                        u_mirrored=bool(np.linalg.det(item.model[:3, :3]) < 0), u_first=first, u_count=count)
+            item.texture.use(0)
+            io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
+
     def execute(self, io) -> None:
         ctx, view, s = io.ctx, io.view, io.settings
         wboit = s.transparency == "wboit"
@@ -101,17 +131,9 @@ class TransparentStage(Stage):
         eye = np.asarray(view.camera.position, np.float64)
         if not wboit:   # back to front by distance to the camera, every frame
             items.sort(key=lambda it: -np.linalg.norm(it.sphere[:3] - eye))
-        ranges = self._light_rows(io, items)
-        prog = io.programs.get("forward/forward.vert", "forward/forward.frag", defines={"WBOIT": wboit})
-        pool = io.shared("shadow.pool")
-        if pool is None and self._no_shadow is None:   # s_shadow must name an array texture
-            self._no_shadow = ctx.texture_array((1, 1, 1), 1, dtype="f4")
-        (pool.texture if pool is not None else self._no_shadow).use(2)
-        self._lights.use(1)
-        io.uniforms(prog, u_view_proj=view.proj @ view.view, u_eye=tuple(map(float, eye)),
-                    u_ambient=tuple(io.scene.ambient), s_albedo=0, s_lights=1, s_shadow=2,
-                    u_shadow_res=float(pool.resolution if pool else 1), u_esm_k=s.shadow.esm_k,
-                    u_bias=s.shadow.bias)
+        prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
+                               defines={"WBOIT": wboit, "OPAQUE": False})
+        ranges = self._begin(io, prog, items)
         if wboit:
             for slot, value in (("wboit.accum", (0.0, 0.0, 0.0, 1.0)), ("wboit.weight", (0.0,) * 4)):
                 io.framebuffer([slot]).clear(*value)    # the sums only: depth is the opaque one
@@ -125,13 +147,7 @@ class TransparentStage(Stage):
         ctx.blend_equation = moderngl.FUNC_ADD
         depth_mask = ctx.fbo.depth_mask
         ctx.fbo.depth_mask = False
-        for item, (first, count) in zip(items, ranges):
-            normal_matrix = np.linalg.inv(item.model[:3, :3]).T
-            io.uniforms(prog, u_model=item.model, u_normal_matrix=normal_matrix, u_albedo=item.albedo,
-                        u_specular=item.specular, u_power=item.power, u_opacity=item.opacity,
-                        u_mirrored=bool(np.linalg.det(item.model[:3, :3]) < 0), u_first=first, u_count=count)
-            item.texture.use(0)
-            io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
+        self._draw(io, prog, items, ranges)
         ctx.fbo.depth_mask = depth_mask
         ctx.disable(moderngl.DEPTH_TEST)
         if wboit:
@@ -142,3 +158,45 @@ class TransparentStage(Stage):
             io.fullscreen(comp)
         ctx.disable(moderngl.BLEND)
         ctx.blend_func = moderngl.ONE, moderngl.ONE
+
+
+class ForwardStage(TransparentStage):
+    """``pipeline=forward``: the baseline the light pre-pass is measured against. Every
+    opaque and skin part is shaded in one pass by the forward shader of blended objects,
+    looping over the lights whose volume touches it; it writes what the geometry pass and
+    resolve would (``hdr``, linear ``depth``, ``zbuffer``), so every later stage runs as usual."""
+    name = "forward"
+
+    def needed(self, scene, settings) -> bool:
+        return settings.pipeline == "forward"
+
+    def reads(self, settings):
+        return ()
+
+    def writes(self, settings):
+        return {"hdr": radiance_target(settings), "depth": Target("r32f"), "zbuffer": Target("depth24s8")}
+
+    def execute(self, io) -> None:
+        ctx = io.ctx
+        fbo = io.framebuffer(["hdr", "depth"], "zbuffer")
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)           # depth 0 = nothing hit
+        io.framebuffer(["hdr"]).clear(*io.scene.background, 1.0)
+        fbo.use()
+        io.clear_stencil(MATERIAL_ID["opaque"])
+        items = io.gpu.opaque(MATERIAL_ID).items
+        if not items:
+            return
+        # With more shadowed lights than the pool holds, the light pass renders the later
+        # batches' maps; here the last batch's are made resident, as "shadow.layers" says.
+        for batch in io.shared("shadow.batches", []):
+            if batch.prepare is not None:
+                batch.prepare()
+        prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
+                               defines={"WBOIT": False, "OPAQUE": True})
+        ranges = self._begin(io, prog, items)
+        fbo.use()
+        ctx.enable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+        ctx.depth_func = "<"
+        self._draw(io, prog, items, ranges, opacity=1.0)
+        ctx.disable(moderngl.DEPTH_TEST)
