@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Every benchmark of BENCHMARKS.md in one go; results as JSON lines under DIR.
-#   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass demo floor cpu trade batch peer)
+#   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass demo floor cpu cross trade batch peer)
 # RAWK_STEP_TIMEOUT (seconds, default 900) bounds each step, so one slow step cannot
 # cost the others their results.
 set -uo pipefail
 out=${1:?usage: benchmarks/run_all.sh DIR [STEP ...]}
 shift
-steps=${*:-light shadow skin glass demo floor cpu trade batch peer}
+steps=${*:-light shadow skin glass demo floor cpu cross trade batch peer}
 mkdir -p "$out"
 here=$(cd "$(dirname "$0")" && pwd)
 export PYTHONUNBUFFERED=1
@@ -34,6 +34,7 @@ want glass && timeout "$t" python3 "$here/glass.py" --width 1280 --height 720 --
 want demo && timeout "$t" python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
 want floor && timeout "$t" python3 "$here/fill_floor.py" --width 1920 --height 1080 --lights 1024 | tee "$out/fill_floor.jsonl"
 want cpu && timeout "$t" python3 "$here/cpu_cost.py" | tee "$out/cpu_cost.jsonl"
+want cross && timeout "$t" python3 "$here/crossover.py" --plot "$out/crossover.png" | tee "$out/crossover.jsonl"
 want trade && timeout "$t" python3 "$here/trade.py" --width 320 --height 180 | tee "$out/trade.jsonl"
 # Ray's actors only where Ray is installed (it is optional).
 modes=render,submit,batch1,batch2; python3 -c "import ray" 2>/dev/null && modes=$modes,ray

@@ -1,0 +1,85 @@
+"""The light pre-pass against the forward baseline (``pipeline=forward``) as the light count
+grows: the count past which the pre-pass wins.
+
+    python benchmarks/crossover.py [--width 1280 --height 720 --lights 8 32 128 512 2048]
+                                   [--frames 10] [--plot crossover.png]
+
+Scenes (``--scene``): ``peer`` is peer.py's plane with 64 spheres and boxes and N point lights of
+its ``local`` scenario (radius 2 m), unshadowed; ``demo`` is the RawK demo with N point lights
+(its shadowed and ellipsoidal lights stay). No skin scattering, bloom or AA, so only the
+lighting differs. Per pipeline and N, one JSON line: median GPU ms of the whole frame (sum
+of the stage timers) and median wall ms of ``draw`` + ``finish``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import time
+
+import peer
+import rawk
+from rawk.demo import demo_scene
+
+
+def build(kind: str, n: int) -> rawk.Scene:
+    if kind == "demo":
+        return demo_scene(lights=n)
+    items, palette = peer.layout(0)
+    return peer.rawk_scene(peer.build_geometry(), items, palette, "local", n, 0)
+
+
+def measure(r: rawk.Renderer, scene: rawk.Scene, frames: int, warmup: int = 3) -> tuple[float, float]:
+    gpu, wall = [], []
+    for i in range(frames + warmup):
+        t0 = time.perf_counter()
+        r.draw(scene)
+        r.ctx.finish()
+        if i >= warmup:
+            wall.append((time.perf_counter() - t0) * 1e3)
+            gpu.append(sum(r.pipeline.timers.collect_now().values()))
+    return statistics.median(gpu), statistics.median(wall)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--width", type=int, default=1280)
+    ap.add_argument("--height", type=int, default=720)
+    ap.add_argument("--lights", type=int, nargs="+", default=[1, 4, 16, 64, 256, 1024])
+    ap.add_argument("--scene", choices=("peer", "demo"), default="peer")
+    ap.add_argument("--frames", type=int, default=10)
+    ap.add_argument("--plot")
+    ap.add_argument("--gpu", type=int)
+    args = ap.parse_args()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    rows = []
+    for n in args.lights:
+        scene = build(args.scene, n)
+        for pipeline in ("prepass", "forward"):
+            settings = rawk.Settings(pipeline=pipeline, aa="none", **{"sss.mode": "off", "bloom.strength": 0.0})
+            with rawk.Renderer(args.width, args.height, gpu=args.gpu, settings=settings) as r:
+                gpu_ms, wall_ms = measure(r, scene, args.frames)
+                row = {"scene": args.scene, "pipeline": pipeline, "lights": len(scene.lights), "size": [args.width, args.height],
+                       "gpu_ms": round(gpu_ms, 3), "wall_ms": round(wall_ms, 3),
+                       "renderer": r.ctx.info["GL_RENDERER"], "commit": commit}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    if args.plot:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for pipeline in ("prepass", "forward"):
+            pts = [(r["lights"], r["gpu_ms"]) for r in rows if r["pipeline"] == pipeline]
+            ax.loglog(*zip(*pts), "o-", label=pipeline)
+        ax.set_xlabel("lights")
+        ax.set_ylabel("GPU ms per frame")
+        ax.set_title(f"{rows[0]['renderer']}, {args.width}x{args.height}")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(args.plot, dpi=120)
+
+
+if __name__ == "__main__":
+    main()
