@@ -7,7 +7,9 @@ Scenes: 1 box and 1,000 point lights; 500 meshes (250 spheres, 250 boxes, each w
 transform and material: two batches of instanced draws) and 1,000 point lights. The render
 is tiny so the GPU's work is small; the context is finished after each timed call so one
 frame's GPU work does not leak into the next call. On llvmpipe, draw calls do vertex work
-on the calling thread, so its figures are an upper bound of the Python cost.
+on the calling thread, so ``draw_ms`` is an upper bound of the Python cost there;
+``no_draw_ms`` is the same frame with ``VertexArray.render`` stubbed out (everything but
+the draw calls' own work: Python, uniform and texture uploads, clears, queries).
 """
 from __future__ import annotations
 
@@ -17,6 +19,7 @@ import statistics
 import subprocess
 import time
 
+import moderngl
 import numpy as np
 
 import rawk
@@ -47,18 +50,29 @@ def main() -> None:
     for meshes in (1, 500):
         s = scene(meshes, 1000)
         with rawk.Renderer(args.size, args.size, gpu=args.gpu) as r:
-            times = []
-            for i in range(args.frames + 5):
-                t0 = time.perf_counter()
-                r.draw(s)
-                dt = time.perf_counter() - t0
-                r.ctx.finish()
-                if i >= 5:
-                    times.append(dt * 1e3)
+            draw = time_draw(r, s, args.frames)
+            real = moderngl.VertexArray.render
+            moderngl.VertexArray.render = lambda *a, **k: None
+            try:
+                no_draw = time_draw(r, s, args.frames)
+            finally:
+                moderngl.VertexArray.render = real
             print(json.dumps({"meshes": meshes, "lights": len(s.lights), "size": args.size,
-                              "draw_ms_median": round(statistics.median(times), 3),
-                              "draw_ms_min": round(min(times), 3), "renderer": r.ctx.info["GL_RENDERER"],
-                              "commit": commit}), flush=True)
+                              "draw_ms": round(statistics.median(draw), 3),
+                              "no_draw_ms": round(statistics.median(no_draw), 3),
+                              "renderer": r.ctx.info["GL_RENDERER"], "commit": commit}), flush=True)
+
+
+def time_draw(r: rawk.Renderer, s: rawk.Scene, frames: int, warmup: int = 5) -> list[float]:
+    times = []
+    for i in range(frames + warmup):
+        t0 = time.perf_counter()
+        r.draw(s)
+        dt = time.perf_counter() - t0
+        r.ctx.finish()
+        if i >= warmup:
+            times.append(dt * 1e3)
+    return times
 
 
 if __name__ == "__main__":

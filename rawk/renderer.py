@@ -104,7 +104,13 @@ class Renderer:
         self.width, self.height = int(width), int(height)
 
     def effective_settings(self, scene: Scene) -> Settings:
-        return self.settings.layered(scene.settings or {})
+        # Layered once per (settings, scene version): a frame builds no Settings.
+        key = (self.settings, id(scene), scene.version)
+        cached = getattr(self, "_layered", None)
+        if cached is None or cached[0] != key:
+            cached = (key, self.settings.layered(scene.settings or {}))
+            self._layered = cached
+        return cached[1]
 
     def view(self, scene: Scene, camera: Camera | None = None) -> View:
         camera = camera or scene.camera or scene.frame_camera(aspect=self.width / self.height)

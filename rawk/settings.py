@@ -12,6 +12,7 @@ user's own choices (see :meth:`Settings.layered`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import difflib
 import math
 from dataclasses import dataclass, field, fields
@@ -239,8 +240,12 @@ class Settings:
         return getattr(getattr(self, group), name)
 
     def as_dict(self) -> dict[str, Any]:
-        """Every resolved setting, by dotted key."""
-        return {key: self.get(key) for key, _ in options()}
+        """Every resolved setting, by dotted key (a new dict; computed once per Settings)."""
+        cached = self.__dict__.get("_as_dict")
+        if cached is None:
+            cached = {key: self.get(key) for key, _ in options()}
+            object.__setattr__(self, "_as_dict", cached)
+        return dict(cached)
 
     # Shorthands used by the stages.
     def __getattr__(self, name: str) -> Any:
@@ -251,10 +256,16 @@ class Settings:
 
 def options() -> Iterator[tuple[str, Mapping]]:
     """(dotted key, metadata) of every setting: the single source for CLI, docs and viewer."""
-    yield "preset", dict(doc="Sets every other key at once.", choices=PRESETS, type=str,
-                         presets={p: p for p in PRESETS}, lo=None, hi=None)
+    return iter(_options())
+
+
+@functools.lru_cache(maxsize=None)
+def _options() -> tuple[tuple[str, Mapping], ...]:
+    out = [("preset", dict(doc="Sets every other key at once.", choices=PRESETS, type=str,
+                           presets={p: p for p in PRESETS}, lo=None, hi=None))]
     for key, (group, name) in _KEYS.items():
-        yield key, next(f.metadata for f in fields(_GROUPS[group]) if f.name == name)
+        out.append((key, next(f.metadata for f in fields(_GROUPS[group]) if f.name == name)))
+    return tuple(out)
 
 
 def _unknown(key: str, where: str) -> str:
