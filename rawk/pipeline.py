@@ -332,6 +332,7 @@ class Pipeline:
             self.in_place, self.running = set(), frozenset()
             self.gl.stencil(False)
             self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+            self.ctx.depth_func = "<"
             self.ctx.blend_equation = moderngl.FUNC_ADD
             outer.use()
         self.stats = io.stats

@@ -177,3 +177,31 @@ def test_stats_name_every_stage_with_a_time(render):
     assert set(stats["gpu_ms"]) == set(stats["stages"])
     assert all(v >= 0 for v in stats["gpu_ms"].values())
     assert stats["gpu_bytes"] > 16 * 16 * (8 * 3 + 4 + 4 + 8 + 8 + 4)
+
+
+class _CountingLights(rawk.stages.LightingStage):
+    count_pixels = True   # each light's fragments that pass the depth test add 1 to light.r
+
+
+def light_fragments(gl_ctx, scene, w, h):
+    with rawk.Renderer(w, h, settings=rawk.Settings(light_buffer="rgba32f"), ctx=gl_ctx) as r:
+        stages = r.pipeline.stages
+        i = next(k for k, st in enumerate(stages) if isinstance(st, rawk.stages.LightingStage))
+        stages[i] = _CountingLights()
+        r.draw(scene)
+        light = np.frombuffer(r.pipeline.textures["light"].read(), np.float32).reshape(h, w, 4)
+        return light[::-1, :, 0]   # row 0 at the top, as in a Frame
+
+
+def test_light_boxes_skip_surfaces_beyond_the_lights_reach(gl_ctx, render):
+    # Seen from above, a small light high over the floor: its box covers floor pixels, but the
+    # floor lies beyond the light's far side, so the depth test drops all of them unshaded.
+    high = plane_scene(TOP)
+    high.add_light(rawk.PointLight(position=(0.0, 3.0, 0.0), radius=0.5))
+    assert light_fragments(gl_ctx, high, 48, 48).sum() == 0
+    # Near the floor the light reaches it: every pixel it lights was shaded, once.
+    low = plane_scene(TOP)
+    low.add_light(rawk.PointLight(position=(0.2, 0.3, -0.4), radius=0.8))
+    count = light_fragments(gl_ctx, low, 48, 48)
+    lit = render(low, 48, 48, light_buffer="rgba32f").hdr.max(axis=-1) > 0
+    assert lit.sum() > 50 and (count[lit] == 1).all() and set(np.unique(count)) <= {0.0, 1.0}

@@ -5,6 +5,9 @@
 // the clip-space planes x = s*w tangent to it solve D33 s^2 - 2 D03 s + D00 = 0 with
 // D = P H diag(1,1,1,-1) H^T P^T (the same for y). When the eye is inside the ellipsoid or
 // it crosses the near plane the box is the whole viewport (BOUNDS_FULLSCREEN: always).
+// The box lies at the depth of the ellipsoid's far side, and the depth test (GEQUAL
+// against the G-buffer's depth, no writes) drops, before shading, every pixel whose
+// surface is farther than the light can reach: the background behind a small light.
 // ---------------------------------------------------------------------------------------
 layout(points) in;
 layout(triangle_strip, max_vertices = 4) out;
@@ -26,7 +29,15 @@ in vec2 v_shadow[];
 flat out vec2 g_shadow;
 #endif
 
-void emit_box(vec2 lo, vec2 hi) {
+// NDC depth of the ellipsoid's far side (view z = c.z - rz), a little beyond it so depth
+// rounding never drops a surface the light reaches; 1 past the far plane.
+float far_depth(float cz, float rz) {
+    float z = (cz - rz) * 1.0001 - 1e-6;
+    vec4 clip = u_proj * vec4(0.0, 0.0, z, 1.0);
+    return min(clip.z / clip.w, 1.0);
+}
+
+void emit_box(vec2 lo, vec2 hi, float depth) {
     vec2 corners[4] = vec2[](lo, vec2(hi.x, lo.y), vec2(lo.x, hi.y), hi);
     for (int i = 0; i < 4; ++i) {
         g_center = v_center[0];
@@ -35,7 +46,7 @@ void emit_box(vec2 lo, vec2 hi) {
 #if SHADOWS
         g_shadow = v_shadow[0];
 #endif
-        gl_Position = vec4(corners[i], 0.0, 1.0);
+        gl_Position = vec4(corners[i], depth, 1.0);
         EmitVertex();
     }
     EndPrimitive();
@@ -45,14 +56,15 @@ void main() {
     vec3 c = v_center[0];
     mat3 a = v_axes[0];
 #if BOUNDS_FULLSCREEN
-    emit_box(vec2(-1.0), vec2(1.0));
+    emit_box(vec2(-1.0), vec2(1.0), 0.0);                 // no depth test: every pixel
 #else
     // Half extent of the ellipsoid along view z: |row z of A|.
     float rz = length(vec3(a[0].z, a[1].z, a[2].z));
     if (c.z - rz > -u_near) return;                       // wholly behind the near plane
+    float depth = far_depth(c.z, rz);
     vec3 eye = v_to_unit[0] * (-c);
     if (dot(eye, eye) <= 1.0 || c.z + rz > -u_near) {     // eye inside, or crossing near
-        emit_box(vec2(-1.0), vec2(1.0));
+        emit_box(vec2(-1.0), vec2(1.0), depth);
         return;
     }
     mat4 h = mat4(vec4(a[0], 0.0), vec4(a[1], 0.0), vec4(a[2], 0.0), vec4(c, 1.0));
@@ -63,7 +75,7 @@ void main() {
     vec2 d03 = vec2(d[0][3], d[1][3]);
     vec2 disc = d03 * d03 - vec2(d[0][0], d[1][1]) * d33;
     if (any(lessThan(disc, vec2(0.0)))) {                 // only by rounding: be safe
-        emit_box(vec2(-1.0), vec2(1.0));
+        emit_box(vec2(-1.0), vec2(1.0), depth);
         return;
     }
     vec2 r0 = (d03 - sqrt(disc)) / d33;
@@ -71,6 +83,6 @@ void main() {
     vec2 lo = max(min(r0, r1) - u_pixel, vec2(-1.0));
     vec2 hi = min(max(r0, r1) + u_pixel, vec2(1.0));
     if (any(greaterThanEqual(lo, hi))) return;            // off screen
-    emit_box(lo, hi);
+    emit_box(lo, hi, depth);
 #endif
 }

@@ -88,6 +88,7 @@ class GeometryStage(Stage):
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         io.clear_stencil(MATERIAL_ID["opaque"])
         ctx.enable(moderngl.DEPTH_TEST)
+        ctx.depth_func = "<"
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
         opaque = io.gpu.opaque(MATERIAL_ID)
         if opaque.items:

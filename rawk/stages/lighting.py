@@ -12,7 +12,8 @@ class LightingStage(Stage):
     name = "lighting"
 
     def reads(self, settings):
-        return ("gbuffer.normal", "depth")
+        # "zbuffer" is the depth attachment (tested, not written; see light.geom).
+        return ("gbuffer.normal", "depth", "zbuffer")
 
     def writes(self, settings):
         out = {"light": Target(settings.light_buffer)}
@@ -26,8 +27,10 @@ class LightingStage(Stage):
     def execute(self, io) -> None:
         s, view, ctx = io.settings, io.view, io.ctx
         rgb = s.specular == "rgb"
-        fbo = io.framebuffer(["light", "light.specular"] if rgb else ["light"])
+        fbo = io.framebuffer(["light", "light.specular"] if rgb else ["light"], "zbuffer")
         fbo.use()
+        depth_mask = fbo.depth_mask
+        fbo.depth_mask = False
         fbo.clear(0.0, 0.0, 0.0, 0.0)
         if io.gpu.light_count:
             prog = self._program(io, shadows=False)
@@ -46,7 +49,8 @@ class LightingStage(Stage):
                             u_esm_k=s.shadow.esm_k, u_bias=s.shadow.bias,
                             u_view_to_world=view.view[:3, :3].T)
                 batch.vao(prog).render(moderngl.POINTS, vertices=batch.count)
-        ctx.disable(moderngl.BLEND)
+        fbo.depth_mask = depth_mask
+        ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
 
     # True in a subclass that measures coverage (each box's fragments add 1 to light.r).
     count_pixels = False
@@ -65,6 +69,11 @@ class LightingStage(Stage):
                     u_pixel=(2.0 / view.width, 2.0 / view.height),
                     u_viewport=(view.width, view.height), u_ray=view.ray)
         io.bind(prog, s_normal="gbuffer.normal", s_depth="depth")
+        if io.settings.light_bounds == "gs":
+            ctx.enable(moderngl.DEPTH_TEST)
+            ctx.depth_func = ">="
+        else:
+            ctx.disable(moderngl.DEPTH_TEST)
         ctx.enable(moderngl.BLEND)
         ctx.blend_equation = moderngl.FUNC_ADD
         ctx.blend_func = moderngl.ONE, moderngl.ONE
