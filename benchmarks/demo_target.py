@@ -1,0 +1,77 @@
+"""The RawK demo at full load: 1,024 point lights plus 64 shadowed ellipsoidal lights (cache
+warm), skin scattering, bloom and AA at the chosen preset; per-stage GPU ms and each stage's
+share of the frame.
+
+    python benchmarks/demo_target.py [--width 1920 --height 1080 --frames 20 --preset balanced]
+                                     [--set shadow.cache_mb=256 ...]
+
+The 64 extra lights are small turned ellipsoids (semi-axes 0.4-1.2 m) placed by a seeded
+generator over the hall, casting shadows; the scene does not move, so after the warm-up
+frames every cube map is cached and the frame is what a static view costs, provided the pool
+holds all 69 maps (at the presets' 512² faces that takes ``--set shadow.cache_mb=256``; the
+JSON's ``maps_rendered_per_frame`` says whether it did).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import time
+
+import numpy as np
+
+import rawk
+from rawk.demo import HALL, demo_scene
+
+
+def loaded_demo(point_lights: int = 1024, shadowed: int = 64, seed: int = 11) -> rawk.Scene:
+    scene = demo_scene(lights=point_lights)
+    rng = np.random.default_rng(seed)
+    sx, sy, sz = HALL
+    for _ in range(shadowed):
+        scene.add_light(rawk.EllipsoidLight(
+            position=(rng.uniform(-sx / 2 + 1, sx / 2 - 1), rng.uniform(0.5, sy - 0.8), rng.uniform(-sz / 2 + 1, sz / 2 - 1)),
+            radii=tuple(rng.uniform(0.4, 1.2, 3)), rotation=tuple(rng.uniform(-60, 60, 3)),
+            color=tuple(rng.uniform(0.4, 1.0, 3)), intensity=float(rng.uniform(0.5, 1.5)), shadows=True))
+    return scene
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--width", type=int, default=1920)
+    ap.add_argument("--height", type=int, default=1080)
+    ap.add_argument("--frames", type=int, default=20)
+    ap.add_argument("--preset", default="balanced")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--gpu", type=int)
+    args = ap.parse_args()
+    overrides = rawk.settings.parse_assignments(args.overrides)
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    scene = loaded_demo()
+    with rawk.Renderer(args.width, args.height, gpu=args.gpu, settings=rawk.Settings(preset=args.preset, **overrides)) as r:
+        stages: dict[str, list[float]] = {}
+        wall, rendered = [], []
+        for i in range(args.frames + 5):
+            t0 = time.perf_counter()
+            stats = r.draw(scene)
+            r.ctx.finish()
+            if i >= 5:
+                wall.append((time.perf_counter() - t0) * 1e3)
+                rendered.append(stats.get("shadow_maps_rendered", 0))
+                for k, v in r.pipeline.timers.collect_now().items():
+                    stages.setdefault(k, []).append(v)
+        gpu = {k: statistics.median(v) for k, v in stages.items()}
+        total = sum(gpu.values())
+        print(json.dumps({"size": [args.width, args.height], "preset": args.preset, "set": args.overrides,
+                          "lights": len(scene.lights), "shadowed": sum(l.shadows for l in scene.lights),
+                          "gpu_ms_total": round(total, 3), "wall_ms": round(statistics.median(wall), 3),
+                          "gpu_ms": {k: round(v, 3) for k, v in gpu.items()},
+                          "share": {k: round(v / total, 3) for k, v in gpu.items()},
+                          "maps_rendered_per_frame": max(rendered), "stages": stats["stages"],
+                          "shadow_batches": stats.get("shadow_batches"),
+                          "renderer": r.ctx.info["GL_RENDERER"], "commit": commit}), flush=True)
+
+
+if __name__ == "__main__":
+    main()
