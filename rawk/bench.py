@@ -29,6 +29,7 @@ SWEEPS: dict[str, list[Any]] = {
     "specular": ["luminance", "rgb"],
     "light_buffer": ["rgba8", "rgba16f", "rgba32f"],
     "light_bounds": ["gs", "fullscreen"],
+    "pipeline": ["prepass", "forward"],
     "sss.mode": ["jittered", "separable", "off"],
     "sss.samples": [7, 13, 25],
     "transparency": ["sorted", "wboit"],
