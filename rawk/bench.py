@@ -94,7 +94,7 @@ def reference_truth(scene: Scene, width: int, height: int) -> Truth:
 def errors(hdr: np.ndarray, truth: np.ndarray) -> dict[str, float]:
     """RMSE, max |error| and PSNR of linear radiance (peak = the reference's maximum)."""
     finite = np.isfinite(truth).all(axis=-1)
-    d = np.where(finite[..., None], hdr - truth, 0.0)
+    d = np.where(finite[..., None], hdr - np.where(finite[..., None], truth, 0.0), 0.0)
     rmse = float(np.sqrt(np.mean(d[finite] ** 2))) if finite.any() else 0.0
     peak = float(truth[finite].max()) if finite.any() else 1.0
     psnr = math.inf if rmse == 0 else 20 * math.log10(max(peak, 1e-12) / rmse)
