@@ -217,6 +217,22 @@ def test_near_far_ratios_keep_linear_depth(render, near, far):
     assert np.isinf(frame.depth[~np.isfinite(t)]).all()
 
 
+def test_a_far_wall_just_inside_a_lights_reach_with_a_tiny_near_plane(render):
+    # near 0.01, a wall 100 m away: one 24-bit depth step is ~6 cm there. The light's far
+    # side lies 5 cm behind the wall, so a box placed at the far side without margin could
+    # fail the depth test against the wall and drop light it reaches (Att ~ 1e-2 at its centre).
+    camera = dict(position=(0.0, 0.0, 0.0), target=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), fov_y=0.5,
+                  near=0.01, far=1000.0)
+    scene = rawk.Scene(camera=rawk.Camera(**camera))
+    scene.add_mesh(primitive("plane", size=[20, 20]), material=rawk.Material(albedo=(1, 1, 1)),
+                   transform=transform_matrix((0.0, 0.0, -100.0), rotation=(90, 0, 0)))
+    scene.add_light(rawk.PointLight(position=(0.0, 0.0, -99.05), radius=1.0, intensity=50.0))
+    gs = finite(render(scene, 32, 32, light_bounds="gs", **EXACT))
+    full = finite(render(scene, 32, 32, light_bounds="fullscreen", **EXACT))
+    assert full.hdr.max() > 0.2 and (full.hdr.max(axis=-1) > 0).sum() > 200
+    np.testing.assert_allclose(gs.hdr, full.hdr, rtol=1e-4, atol=1e-7)
+
+
 def test_one_pixel_viewport(render):
     scene = plane()
     scene.add_light(rawk.PointLight(position=(0.0, 1.0, 0.0), radius=3.0))

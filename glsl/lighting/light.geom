@@ -29,12 +29,12 @@ in vec2 v_shadow[];
 flat out vec2 g_shadow;
 #endif
 
-// NDC depth of the ellipsoid's far side (view z = c.z - rz), a little beyond it so depth
-// rounding never drops a surface the light reaches; 1 past the far plane.
+// NDC depth of the ellipsoid's far side (view z = c.z - rz), pushed out by 1e-4 of its
+// depth and then by 4 steps of a 24-bit depth buffer, so rounding never drops a surface the
+// light reaches, whatever the near plane; 1 past the far plane.
 float far_depth(float cz, float rz) {
-    float z = (cz - rz) * 1.0001 - 1e-6;
-    vec4 clip = u_proj * vec4(0.0, 0.0, z, 1.0);
-    return min(clip.z / clip.w, 1.0);
+    vec4 clip = u_proj * vec4(0.0, 0.0, (cz - rz) * 1.0001, 1.0);
+    return min(clip.z / clip.w + 8.0 / 16777216.0, 1.0);
 }
 
 void emit_box(vec2 lo, vec2 hi, float depth) {
