@@ -56,7 +56,9 @@ Scenarios:
   re-renders all its 2048 x 2048 shadow maps every frame, so its one number is compared
   with both of rawk's. The stats record how many maps rawk rendered per frame.
 - ``throughput``: frames/s over ``--throughput-frames`` consecutive frames including
-  readback, at 256 x 256 and 640 x 480, 4 lights of the ``same`` scenario.
+  readback, at 256 x 256 and 640 x 480, 4 lights of the ``same`` scenario. rawk's ``fps``
+  keeps one frame in flight (``submit`` frame i+1, then ``result`` of frame i: pixel-buffer
+  readback); ``fps_blocking`` is ``render`` in a loop, for comparison.
 
 rawk settings (preset ``balanced`` with): ``aa=none`` (pyrender's only AA is its built-in
 4x MSAA framebuffer, which it always uses and which cannot be turned off without patching
@@ -245,12 +247,21 @@ def rawk_throughput(args, scene, size) -> dict:
         with r.ctx:
             for _ in range(args.warmup):
                 r.render(scene)
+            # One frame in flight: frame i+1 renders while frame i is copied and mapped.
+            t0 = time.perf_counter()
+            for i in range(args.throughput_frames):
+                r.submit(scene)
+                if i:
+                    frame = r.result()
+            frame = r.result()
+            dt = time.perf_counter() - t0
             t0 = time.perf_counter()
             for _ in range(args.throughput_frames):
-                frame = r.render(scene)
-            dt = time.perf_counter() - t0
+                r.render(scene)
+            blocking = time.perf_counter() - t0
     assert frame.color.shape == (size[1], size[0], 3) and frame.depth.shape == (size[1], size[0])
-    return {"fps": round(args.throughput_frames / dt, 3)}
+    return {"fps": round(args.throughput_frames / dt, 3),
+            "fps_blocking": round(args.throughput_frames / blocking, 3)}
 
 
 def _save(path: str, color: np.ndarray) -> None:
