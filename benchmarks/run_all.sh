@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Every benchmark of BENCHMARKS.md in one go; results as JSON lines under DIR.
-#   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass demo target floor cpu cross trade batch peer)
+#   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass trade batch target floor cpu cross peer demo)
 # RAWK_STEP_TIMEOUT (seconds, default 900) bounds each step, so one slow step cannot
 # cost the others their results.
 set -uo pipefail
 out=${1:?usage: benchmarks/run_all.sh DIR [STEP ...]}
 shift
-steps=${*:-light shadow skin glass demo target floor cpu cross trade batch peer}
+steps=${*:-light shadow skin glass trade batch target floor cpu cross peer demo}
 mkdir -p "$out"
 here=$(cd "$(dirname "$0")" && pwd)
 export PYTHONUNBUFFERED=1
@@ -31,14 +31,14 @@ fi
 want shadow && timeout "$t" python3 "$here/shadow_paths.py" --frames 8 | tee "$out/shadow_paths.jsonl"
 want skin && timeout "$t" python3 "$here/skin_post.py" --width 1920 --height 1080 --frames 15 | tee "$out/skin_post.jsonl"
 want glass && timeout "$t" python3 "$here/glass.py" --width 1280 --height 720 --frames 10 | tee "$out/glass.jsonl"
-want demo && timeout "$t" python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
-want target && timeout "$t" python3 "$here/demo_target.py" --set shadow.cache_mb=256 | tee "$out/demo_target.jsonl"
-want floor && timeout "$t" python3 "$here/fill_floor.py" --width 1920 --height 1080 --lights 1024 | tee "$out/fill_floor.jsonl"
-want cpu && timeout "$t" python3 "$here/cpu_cost.py" | tee "$out/cpu_cost.jsonl"
-want cross && timeout "$t" python3 "$here/crossover.py" --plot "$out/crossover.png" | tee "$out/crossover.jsonl"
 want trade && timeout "$t" python3 "$here/trade.py" --width 320 --height 180 | tee "$out/trade.jsonl"
 # Ray's actors only where Ray is installed (it is optional).
 modes=render,submit,batch1,batch2; python3 -c "import ray" 2>/dev/null && modes=$modes,ray
 want batch && timeout "$t" python3 "$here/batch_throughput.py" --modes "$modes" | tee "$out/batch_throughput.jsonl"
+want target && timeout "$t" python3 "$here/demo_target.py" --set shadow.cache_mb=256 | tee "$out/demo_target.jsonl"
+want floor && timeout "$t" python3 "$here/fill_floor.py" --width 1920 --height 1080 --lights 1024 | tee "$out/fill_floor.jsonl"
+want cpu && timeout "$t" python3 "$here/cpu_cost.py" | tee "$out/cpu_cost.jsonl"
+want cross && timeout "$t" python3 "$here/crossover.py" --plot "$out/crossover.png" | tee "$out/crossover.jsonl"
 want peer && timeout "$t" python3 "$here/peer.py" --frames 10 --shadows | tee "$out/peer.txt"
+want demo && timeout "$t" python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
 exit 0
