@@ -28,6 +28,7 @@ class GpuMesh:
     ibo: moderngl.Buffer
     count: int
     nbytes: int
+    closed: bool             # Geometry.closed: back faces may be culled from outside
 
 
 @dataclass
@@ -47,10 +48,12 @@ class DrawItem:
 
 @dataclass
 class Batch:
-    """Consecutive instances of one mesh with one texture and material kind: one draw."""
+    """Consecutive instances of one mesh with one texture, material kind and handedness:
+    one draw."""
     mesh: GpuMesh
     texture: moderngl.Texture
     kind: str
+    mirrored: bool           # the model matrices flip handedness (and the winding)
     first: int
     count: int
 
@@ -68,16 +71,18 @@ class Opaque:
     @classmethod
     def build(cls, items: list[DrawItem], kind_order: dict[str, int]) -> "Opaque":
         items = [it for it in items if it.kind != "transparent"]
+        mirrored = {id(it): bool(np.linalg.det(it.model[:3, :3]) < 0) for it in items}
         # A stable sort keeps the scene's order inside a batch; kinds first so the stencil
         # reference changes once per kind.
-        items.sort(key=lambda it: (kind_order[it.kind], id(it.mesh), it.texture.glo))
+        items.sort(key=lambda it: (kind_order[it.kind], id(it.mesh), it.texture.glo, mirrored[id(it)]))
         batches: list[Batch] = []
         for i, it in enumerate(items):
             last = batches[-1] if batches else None
-            if last and last.mesh is it.mesh and last.texture is it.texture and last.kind == it.kind:
+            if (last and last.mesh is it.mesh and last.texture is it.texture and last.kind == it.kind
+                    and last.mirrored == mirrored[id(it)]):
                 last.count += 1
             else:
-                batches.append(Batch(it.mesh, it.texture, it.kind, i, 1))
+                batches.append(Batch(it.mesh, it.texture, it.kind, mirrored[id(it)], i, 1))
         n = len(items)
         materials = np.zeros((n, 2, 4), np.float32)
         for i, it in enumerate(items):
@@ -141,7 +146,7 @@ class GpuScene:
             data = np.hstack([geometry.positions, geometry.normals, uv, col]).astype(np.float32)
             idx = np.ascontiguousarray(geometry.indices, dtype=np.uint32)
             vbo, ibo = self.ctx.buffer(data.tobytes()), self.ctx.buffer(idx.tobytes())
-            gm = GpuMesh(vbo, ibo, idx.size, vbo.size + ibo.size)
+            gm = GpuMesh(vbo, ibo, idx.size, vbo.size + ibo.size, geometry.closed)
             self.meshes[geometry.uid] = gm
         return gm
 

@@ -84,6 +84,17 @@ class Geometry:
         return (f"Geometry(name={self.name!r}, uid={self.uid}, vertices={len(self.positions)}, "
                 f"triangles={len(self.indices)})")
 
+    @property
+    def closed(self) -> bool:
+        """Watertight with every triangle wound counter-clockwise seen from outside (vertices
+        merged by position): from any eye outside it, its back faces are hidden by its front
+        faces, so the geometry pass may cull them. Computed once."""
+        closed = self.__dict__.get("_closed")
+        if closed is None:
+            closed = _is_closed(self.positions, self.indices)
+            object.__setattr__(self, "_closed", closed)
+        return closed
+
     @classmethod
     def from_arrays(cls, positions, indices, normals=None, texcoords=None, colors=None,
                     name: str = "mesh") -> Geometry:
@@ -159,6 +170,26 @@ class Geometry:
         d["name"] = str(name)
         d["bounds"] = _frozen(np.array([pos.min(axis=0), pos.max(axis=0)], dtype=np.float64))
         return g
+
+
+def _is_closed(positions: np.ndarray, indices: np.ndarray) -> bool:
+    # Merge vertices that coincide to 1e-6 of the mesh's size (a UV sphere's seam is
+    # sin(2 pi) ~ 1e-16 off, not 0).
+    pos = positions.astype(np.float64)
+    step = 1e-6 * max(float(np.ptp(pos, axis=0).max()), 1e-30)
+    _, ids = np.unique(np.round(pos / step), axis=0, return_inverse=True)
+    tri = ids.reshape(-1)[indices].astype(np.int64)
+    if ((tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 2] == tri[:, 0])).any():
+        return False
+    a, b = tri.ravel(), np.roll(tri, -1, axis=1).ravel()     # edges v0v1, v1v2, v2v0
+    n = int(tri.max()) + 1
+    edges, twins = a * n + b, b * n + a
+    # Each directed edge once, and its reverse once: manifold, closed, consistently wound.
+    if len(np.unique(edges)) != len(edges) or not np.array_equal(np.sort(edges), np.sort(twins)):
+        return False
+    v = positions.astype(np.float64)[indices]
+    volume = np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum() / 6.0
+    return bool(volume > 0)                                  # wound outwards, not inside-out
 
 
 def _array(value, width, what: str, label: str, rows: int | None = None) -> np.ndarray:

@@ -333,6 +333,8 @@ class Pipeline:
             self.gl.stencil(False)
             self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
             self.ctx.depth_func = "<"
+            self.ctx.front_face = "ccw"
+            self.ctx.cull_face = "back"
             self.ctx.blend_equation = moderngl.FUNC_ADD
             outer.use()
         self.stats = io.stats

@@ -95,8 +95,20 @@ class GeometryStage(Stage):
             self._upload(io, opaque)
             self._instances.use(1)
         io.uniforms(prog, u_proj=view.proj, s_albedo=0, s_instances=1)
+        # A closed mesh's back faces are culled unless the eye may be inside one of the
+        # batch's instances: within its bounding sphere grown by the near plane's reach.
+        eye = np.asarray(view.camera.position, np.float64)
+        reach = view.camera.near * float(np.sqrt(1.0 + view.ray[0] ** 2 + view.ray[1] ** 2))
+        outside = np.linalg.norm(opaque.spheres[:, :3] - eye, axis=1) > opaque.spheres[:, 3] + reach
         material = None
         for batch in opaque.batches:
+            if batch.mesh.closed and outside[batch.first:batch.first + batch.count].all():
+                ctx.enable(moderngl.CULL_FACE)
+                # A mirrored instance's outside faces reach the screen clockwise: GL's
+                # "back" faces. Culling its "front" keeps gl_FrontFacing's meaning intact.
+                ctx.cull_face = "front" if batch.mirrored else "back"
+            else:
+                ctx.disable(moderngl.CULL_FACE)
             if MATERIAL_ID[batch.kind] != material:
                 material = MATERIAL_ID[batch.kind]
                 # Where the depth test passes, the stencil takes the material id.
@@ -106,4 +118,5 @@ class GeometryStage(Stage):
             batch.texture.use(0)
             io.gpu.vao(prog, batch.mesh).render(moderngl.TRIANGLES, instances=batch.count)
         gl.stencil(False)
-        ctx.disable(moderngl.DEPTH_TEST)
+        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        ctx.cull_face = "back"
