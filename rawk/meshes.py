@@ -174,18 +174,20 @@ class Geometry:
 
 def _is_closed(positions: np.ndarray, indices: np.ndarray) -> bool:
     # Merge vertices that coincide to 1e-6 of the mesh's size (a UV sphere's seam is
-    # sin(2 pi) ~ 1e-16 off, not 0).
+    # sin(2 pi) ~ 1e-16 off, not 0): 20 bits a coordinate, one int64 key a vertex.
     pos = positions.astype(np.float64)
-    step = 1e-6 * max(float(np.ptp(pos, axis=0).max()), 1e-30)
-    _, ids = np.unique(np.round(pos / step), axis=0, return_inverse=True)
+    lo = pos.min(axis=0)
+    step = 1e-6 * max(float((pos.max(axis=0) - lo).max()), 1e-30)
+    q = np.round((pos - lo) / step).astype(np.int64)
+    _, ids = np.unique((q[:, 0] << 42) | (q[:, 1] << 21) | q[:, 2], return_inverse=True)
     tri = ids.reshape(-1)[indices].astype(np.int64)
     if ((tri[:, 0] == tri[:, 1]) | (tri[:, 1] == tri[:, 2]) | (tri[:, 2] == tri[:, 0])).any():
         return False
     a, b = tri.ravel(), np.roll(tri, -1, axis=1).ravel()     # edges v0v1, v1v2, v2v0
     n = int(tri.max()) + 1
-    edges, twins = a * n + b, b * n + a
+    edges, twins = np.sort(a * n + b), np.sort(b * n + a)
     # Each directed edge once, and its reverse once: manifold, closed, consistently wound.
-    if len(np.unique(edges)) != len(edges) or not np.array_equal(np.sort(edges), np.sort(twins)):
+    if (edges[1:] == edges[:-1]).any() or not np.array_equal(edges, twins):
         return False
     v = positions.astype(np.float64)[indices]
     volume = np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum() / 6.0
