@@ -189,9 +189,26 @@ def _is_closed(positions: np.ndarray, indices: np.ndarray) -> bool:
     # Each directed edge once, and its reverse once: manifold, closed, consistently wound.
     if (edges[1:] == edges[:-1]).any() or not np.array_equal(edges, twins):
         return False
+    # Wound outwards, not inside-out: the signed volume of every connected piece is > 0.
     v = positions.astype(np.float64)[indices]
-    volume = np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2])).sum() / 6.0
-    return bool(volume > 0)                                  # wound outwards, not inside-out
+    volumes = np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2]))
+    piece = _components(n, a, b)[tri[:, 0]]
+    return bool((np.bincount(piece, weights=volumes)[np.unique(piece)] > 0).all())
+
+
+def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Connected-component label (its smallest vertex) of each of n vertices joined by
+    edges a-b: min-label propagation with pointer jumping."""
+    label = np.arange(n)
+    while True:
+        low = np.minimum(label[a], label[b])
+        new = label.copy()
+        np.minimum.at(new, a, low)
+        np.minimum.at(new, b, low)
+        new = new[new]                     # jump towards the root
+        if np.array_equal(new, label):
+            return label
+        label = new
 
 
 def _array(value, width, what: str, label: str, rows: int | None = None) -> np.ndarray:

@@ -12,7 +12,7 @@ import numpy as np
 from .context import RawGL, create_headless
 from .errors import ContextError, SettingsError
 from .pipeline import Pipeline, View
-from .scene import Camera, Scene
+from .scene import Camera, Scene, last_stamp
 from .settings import Settings
 from .stages import default_stages
 
@@ -104,16 +104,28 @@ class Renderer:
         self.width, self.height = int(width), int(height)
 
     def effective_settings(self, scene: Scene) -> Settings:
-        # Layered once per (settings, scene version): a frame builds no Settings.
-        key = (self.settings, id(scene), scene.version)
+        # Layered once per (settings object, scene version): a frame builds no Settings.
+        # Identity, not equality: Settings that compare equal can differ in what they set
+        # explicitly, and that decides what the scene's settings may override.
         cached = getattr(self, "_layered", None)
-        if cached is None or cached[0] != key:
-            cached = (key, self.settings.layered(scene.settings or {}))
+        if cached is None or cached[0] is not self.settings or cached[1] != (id(scene), scene.version):
+            cached = (self.settings, (id(scene), scene.version), self.settings.layered(scene.settings or {}))
             self._layered = cached
-        return cached[1]
+        return cached[2]
+
+    def _framed_camera(self, scene: Scene) -> Camera:
+        # Built again only after something changed: a new Camera stamps a version, and an
+        # unchanged stamp is what lets the scene sync skip its work.
+        aspect = self.width / self.height
+        cached = getattr(self, "_framed", None)
+        if cached is None or cached[:3] != (id(scene), aspect, last_stamp()):
+            camera = scene.frame_camera(aspect=aspect)
+            cached = (id(scene), aspect, last_stamp(), camera)
+            self._framed = cached
+        return cached[3]
 
     def view(self, scene: Scene, camera: Camera | None = None) -> View:
-        camera = camera or scene.camera or scene.frame_camera(aspect=self.width / self.height)
+        camera = camera or scene.camera or self._framed_camera(scene)
         return View(camera, camera.view_matrix(), camera.projection_matrix(self.width / self.height),
                     self.width, self.height)
 

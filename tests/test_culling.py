@@ -27,6 +27,12 @@ def test_open_inside_out_and_plane_meshes_are_not_closed():
     assert Geometry.from_arrays(ico.vertices, ico.faces).closed
     twice = np.vstack([ico.faces, ico.faces])                                        # not manifold
     assert not Geometry.from_arrays(ico.vertices, twice).closed
+    # Two pieces, the small one inside-out: the total volume is positive, the mesh is not closed.
+    big, small = primitive("box", extents=[4, 4, 4]), primitive("box", extents=[1, 1, 1])
+    pos = np.vstack([big.positions, small.positions])
+    outward = np.vstack([big.indices, small.indices + len(big.positions)])
+    assert Geometry.from_arrays(pos, outward).closed
+    assert not Geometry.from_arrays(pos, np.vstack([big.indices, small.indices[:, ::-1] + len(big.positions)])).closed
 
 
 def frames(gl_ctx, scene, w=48, h=36):

@@ -80,3 +80,22 @@ def test_skin_under_forward_is_shaded_as_opaque(render):
     assert "skin" not in frame.stats["stages"] and "geometry" not in frame.stats["stages"]
     no_sss = render(scene, 32, 32, pipeline="prepass", sss__mode="off", **EXACT)
     assert np.abs(frame.hdr - no_sss.hdr).max() < 5e-3
+
+
+def test_forward_with_more_object_light_pairs_than_a_texture_column(render):
+    # 300 objects, 70 lights that each reach them all: 21,000 (object, light) pairs, more
+    # than llvmpipe's 16,384-texel texture side, in rows of the light texture.
+    scene = plane_scene(TOP, albedo=(0.5, 0.5, 0.5))
+    box = primitive("box", extents=[0.1, 0.1, 0.1])
+    for i in range(299):
+        scene.add_mesh(box, material=rawk.Material(albedo=(0.7, 0.6, 0.5)),
+                       transform=transform_matrix(((i % 23 - 11) * 0.15, 0.05, (i // 23 - 6) * 0.15)))
+    rng = np.random.default_rng(2)
+    for _ in range(70):
+        scene.add_light(rawk.PointLight(tuple(rng.uniform([-1, 1, -1], [1, 2, 1])), radius=8.0, intensity=0.02,
+                                        color=tuple(rng.uniform(0.3, 1, 3))))
+    fwd = render(scene, 48, 48, pipeline="forward", **EXACT)
+    pre = render(scene, 48, 48, pipeline="prepass", **EXACT)
+    assert fwd.stats["forward_lights"] == 300 * 70
+    assert fwd.hdr.max() > 0.1
+    assert np.percentile(np.abs(fwd.hdr - pre.hdr), 99) < 2e-3

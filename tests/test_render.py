@@ -7,7 +7,7 @@ from conftest import attenuation, light_sums, lum, pixel_rays, plane_hits
 
 import rawk
 from rawk.meshes import primitive
-from rawk.scene import euler_matrix
+from rawk.scene import euler_matrix, transform_matrix
 
 TOP = dict(position=(0.0, 4.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov_y=60.0)
 ANGLED = dict(position=(0.0, 3.0, 5.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y=50.0)
@@ -205,3 +205,32 @@ def test_light_boxes_skip_surfaces_beyond_the_lights_reach(gl_ctx, render):
     count = light_fragments(gl_ctx, low, 48, 48)
     lit = render(low, 48, 48, light_buffer="rgba32f").hdr.max(axis=-1) > 0
     assert lit.sum() > 50 and (count[lit] == 1).all() and set(np.unique(count)) <= {0.0, 1.0}
+
+
+def test_hundreds_of_instances_keep_their_own_matrix_and_material(render):
+    # 20 x 15 boxes of one mesh: one instanced draw over three rows of the instance texture
+    # (113 instances a row). Under ambient light alone each box shows ambient * its albedo.
+    camera = dict(position=(0.0, 10.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov_y=40.0)
+    scene = rawk.Scene(camera=rawk.Camera(**camera), ambient=(1.0, 1.0, 1.0))
+    rng = np.random.default_rng(5)
+    albedo = rng.uniform(0.1, 0.9, (15, 20, 3))
+    box = primitive("box", extents=[0.2, 0.2, 0.2])
+    for row in range(15):
+        for col in range(20):
+            x, z = (col - 9.5) * 0.33, (row - 7.0) * 0.33
+            scene.add_mesh(box, material=rawk.Material(albedo=tuple(albedo[row, col])),
+                           transform=transform_matrix((x, 0.0, z), rotation=(0, 15 * col, 0)))
+    w = h = 160
+    frame = render(scene, w, h, light_buffer="rgba32f", aa="none", bloom__strength=0.0)
+    rays = pixel_rays(camera["position"], camera["target"], camera["up"], camera["fov_y"], w, h)
+    hit_top = 9.9 / -rays[..., 1]                     # the boxes' tops at y = 0.1
+    p = np.asarray(camera["position"]) + hit_top[..., None] * rays
+    checked = 0
+    for row in range(15):
+        for col in range(20):
+            x, z = (col - 9.5) * 0.33, (row - 7.0) * 0.33
+            pix = np.unravel_index(np.argmin((p[..., 0] - x) ** 2 + (p[..., 2] - z) ** 2), (h, w))
+            np.testing.assert_allclose(frame.hdr[pix], albedo[row, col], rtol=2e-3)
+            assert abs(frame.depth[pix] - 9.9) < 1e-3
+            checked += 1
+    assert checked == 300

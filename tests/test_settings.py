@@ -1,5 +1,8 @@
 """Settings: presets, validation with the valid range in the message, layering, the table."""
+import numpy as np
 import pytest
+
+import rawk
 
 from rawk.errors import SettingsError
 from rawk.settings import Settings, options, parse_assignments, settings_table, validate_overrides
@@ -64,3 +67,35 @@ def test_table_lists_every_key_once():
     for key, _ in options():
         if key != "preset":
             assert table.count(f"| `{key}` |") == 1
+
+
+def test_renderer_resolves_scene_settings_again_when_its_settings_change(gl_ctx):
+    # Settings() and Settings(specular="luminance") compare equal but only the second one
+    # overrides a scene's "specular": the renderer must not reuse the first one's result.
+    from rawk.meshes import primitive
+    scene = rawk.Scene(settings={"specular": "rgb"})
+    scene.add_mesh(primitive("box"))
+    with rawk.Renderer(8, 8, ctx=gl_ctx) as r:
+        assert r.effective_settings(scene).specular == "rgb"
+        r.settings = rawk.Settings(specular="luminance")
+        assert r.settings == rawk.Settings()
+        assert r.effective_settings(scene).specular == "luminance"
+        scene.settings = {"specular": "rgb", "aa": "mlaa"}
+        assert r.effective_settings(scene).aa == "mlaa"
+
+
+def test_an_unchanged_scene_without_a_camera_stamps_nothing_per_frame(gl_ctx):
+    # The framed camera is kept while nothing changed, so the scene sync can skip its work.
+    from rawk.meshes import primitive
+    from rawk.scene import last_stamp
+    scene = rawk.Scene()
+    box = scene.add_mesh(primitive("box"))
+    with rawk.Renderer(8, 8, ctx=gl_ctx) as r:
+        r.draw(scene)
+        stamp = last_stamp()
+        r.draw(scene)
+        assert last_stamp() == stamp
+        before = np.asarray(r.view(scene).camera.position)
+        box.transform = np.diag([3.0, 3.0, 3.0, 1.0])          # bigger: framed from farther
+        after = np.asarray(r.view(scene).camera.position)
+        assert np.linalg.norm(after) > 2 * np.linalg.norm(before)

@@ -19,6 +19,7 @@ from .geometry import MATERIAL_ID
 from .resolve import radiance_target
 
 TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map, colour + layer
+PER_ROW = 204  # lights a texture row holds: 1020 texels, under GL 3.3's minimum size of 1024
 
 
 def _is_blended(scene) -> bool:
@@ -80,21 +81,23 @@ class TransparentStage(Stage):
                         [*(centres[i] - eye), reach[i]], [*to_unit[0], 0], [*to_unit[1], 0], [*to_unit[2], 0],
                         [*(np.asarray(l.color) * l.intensity), layer]]))
             ranges.append((first, len(rows) - first))
-        data = np.asarray(rows, np.float32).reshape(-1, TEXELS * 4) if rows else np.zeros((1, TEXELS * 4), np.float32)
-        height = max(1, len(data))
+        height = max(1, -(-len(rows) // PER_ROW))
+        data = np.zeros((height * PER_ROW, TEXELS * 4), np.float32)
+        if rows:
+            data[:len(rows)] = rows
         limit = io.ctx.info["GL_MAX_TEXTURE_SIZE"]
         if height > limit:
-            raise ContextError(f"{height} (object, light) pairs for blended objects exceed this GPU's "
-                               f"light-texture limit of {limit}: fewer or smaller lights near glass")
+            raise ContextError(f"{len(rows)} (object, light) pairs of forward-lit objects exceed this "
+                               f"GPU's light-texture limit of {limit * PER_ROW}: fewer or smaller lights")
         if self._lights is None or self._lights.height < height:
-            grown = max(height, 2 * (self._lights.height if self._lights else 0), 16)
+            grown = max(height, 2 * (self._lights.height if self._lights else 0), 4)
             if self._lights is not None:
                 self._lights.release()
-            self._lights = io.ctx.texture((TEXELS, min(grown, limit)), 4, dtype="f4")
+            self._lights = io.ctx.texture((PER_ROW * TEXELS, min(grown, limit)), 4, dtype="f4")
             self._lights.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self._lights.write(data.tobytes(), viewport=(0, 0, TEXELS, len(data)))
-        io.stats["transparent_lights"] = len(rows)
-        io.stats["transparent_unshadowed_lights"] = int(unshadowed)
+        self._lights.write(data.tobytes(), viewport=(0, 0, PER_ROW * TEXELS, height))
+        io.stats[f"{self.name}_lights"] = len(rows)
+        io.stats[f"{self.name}_unshadowed_lights"] = int(unshadowed)
         return ranges
 
     def _begin(self, io, prog, items) -> list[tuple[int, int]]:
@@ -132,7 +135,7 @@ class TransparentStage(Stage):
         if not wboit:   # back to front by distance to the camera, every frame
             items.sort(key=lambda it: -np.linalg.norm(it.sphere[:3] - eye))
         prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
-                               defines={"WBOIT": wboit, "OPAQUE": False})
+                               defines={"WBOIT": wboit, "OPAQUE": False, "PER_ROW": PER_ROW})
         ranges = self._begin(io, prog, items)
         if wboit:
             for slot, value in (("wboit.accum", (0.0, 0.0, 0.0, 1.0)), ("wboit.weight", (0.0,) * 4)):
@@ -192,7 +195,7 @@ class ForwardStage(TransparentStage):
             if batch.prepare is not None:
                 batch.prepare()
         prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
-                               defines={"WBOIT": False, "OPAQUE": True})
+                               defines={"WBOIT": False, "OPAQUE": True, "PER_ROW": PER_ROW})
         ranges = self._begin(io, prog, items)
         fbo.use()
         ctx.enable(moderngl.DEPTH_TEST)
