@@ -3,8 +3,9 @@ resolve, depth-tested against the opaque depth without writing it, lit forward b
 model, and composited ``opacity * lit + (1 - opacity) * behind``.
 
 Only lights whose volume touches an object are sent with it: each object gets a contiguous
-range of a per-frame light texture (5 RGBA32F texels a light), culled on the CPU by bounding
-spheres. Shadowed lights use their cube map when it is resident after the light pass (with
+range of a per-frame light texture (5 RGBA32F texels a light, PER_ROW lights a row), culled
+on the CPU by bounding spheres. ``pipeline=forward`` (ForwardStage, below) lights every
+opaque part the same way. Shadowed lights use their cube map when it is resident after the light pass (with
 more visible shadowed lights than the pool holds, only the last batch's are; the stats say
 how many were left unshadowed).
 """
