@@ -6,9 +6,9 @@ time those pixels cost at that rate.
 
 Prints JSON lines: ``floor`` (Gpixel/s of a constant shader blending into RGBA16F, median of
 ``--frames`` timed draws of 32 full-screen triangles each), then per ``light_bounds`` the
-median GPU ms of the ``lighting`` stage, the fragments its boxes rasterise (counted by the
-light shader's COUNT_PIXELS variant into an RGBA32F light buffer), and ``over_floor`` =
-lighting ms / (fragments / floor rate). The scene is the RawK demo with ``--lights`` point
+median GPU ms of the ``lighting`` stage, the fragments its boxes send to the shader (those
+that pass the far-side depth test; counted by the light shader's COUNT_PIXELS variant into
+an RGBA32F light buffer), and ``over_floor`` = lighting ms / (fragments / floor rate). The scene is the RawK demo with ``--lights`` point
 lights; every stage but the light pass is left as it is.
 """
 from __future__ import annotations
@@ -66,7 +66,8 @@ class _Counting(LightingStage):
 
 
 def covered_pixels(r: rawk.Renderer, scene: rawk.Scene) -> int:
-    """Fragments the light pass's boxes rasterise in one frame (before any discard)."""
+    """Fragments the light pass's boxes send to the shader in one frame (after the depth
+    test, before any discard)."""
     stages = r.pipeline.stages
     i = next(k for k, st in enumerate(stages) if isinstance(st, LightingStage))
     original, stages[i] = stages[i], _Counting()
