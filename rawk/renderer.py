@@ -51,10 +51,11 @@ class _Layout:
         return self.height * self.width * self.components * np.dtype(self.dtype).itemsize
 
     def image(self, data: bytes) -> np.ndarray:
-        """The bytes as an H x W x channels array, flipped so row 0 is the top."""
+        """The bytes as an H x W x channels array, flipped so row 0 is the top (one copy,
+        converted to float32 on the way where the target is fp16)."""
         raw = np.frombuffer(data, dtype=self.dtype)
         img = raw.reshape(self.height, self.width, self.components)[::-1, :, :self.channels]
-        return np.ascontiguousarray(img)
+        return np.array(img, dtype=np.float32 if self.dtype == np.float16 else self.dtype)
 
 
 def _read(tex: moderngl.Texture, channels: int) -> np.ndarray:
@@ -63,9 +64,9 @@ def _read(tex: moderngl.Texture, channels: int) -> np.ndarray:
 
 
 def _frame(color: np.ndarray, hdr: np.ndarray, depth: np.ndarray, stats: dict[str, Any]) -> Frame:
-    depth = depth[:, :, 0].copy()
+    depth = depth[:, :, 0]                   # its own array (image() copied): edited in place
     depth[~(depth > 0)] = np.inf
-    return Frame(color, hdr.astype(np.float32), depth, stats)
+    return Frame(color, hdr.astype(np.float32, copy=False), depth, stats)
 
 
 class Renderer:
