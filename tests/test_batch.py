@@ -7,6 +7,7 @@ import json
 import math
 import os
 import signal
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,20 +20,7 @@ from rawk.cli import EXIT_SETTINGS, main
 W, H, N = 32, 24, 40
 
 SCENE = {
-    "rawk_scene": 1,
-    "camera": {"position": [0, 2, 5], "target": [0, 0.5, 0], "fov_y": 45},
-    "ambient": [0.03, 0.03, 0.03],
-    "materials": {"floor": {"albedo": [0.6, 0.6, 0.6], "specular": 0.2, "specular_power": 24},
-                  "ball": {"albedo": [0.8, 0.3, 0.2], "specular": 0.5, "specular_power": 48}},
-    "meshes": [{"primitive": "plane", "size": [8, 8], "material": "floor"},
-               {"primitive": "sphere", "radius": 0.6, "material": "ball",
-                "transform": {"translation": [0, 0.6, 0]}}],
-    "lights": [{"type": "point", "position": [1.5, 2.5, 1], "color": [1, 0.9, 0.8], "intensity": 2,
-                "radius": 6, "shadows": True},
-               {"type": "point", "position": [-2, 1.5, -1], "color": [0.3, 0.5, 1],
-                "intensity": 1.5, "radius": 5},
-               {"type": "ellipsoid", "position": [0, 0.3, 2], "radii": [3, 1, 1.5],
-                "rotation": [0, 30, 0], "color": [1, 0.5, 0.2], "intensity": 1}],
+    **json.loads((Path(__file__).resolve().parent.parent / "examples" / "orbit_scene.json").read_text()),
     # A fixed shadow path: `auto` is measured per process and could differ between workers.
     "settings": {"shadow.path": "gs", "shadow.resolution": 64},
 }
