@@ -15,14 +15,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import subprocess
-import time
 
 import moderngl
 import numpy as np
 
 import rawk
+import timing
 from rawk.meshes import primitive
 from rawk.scene import transform_matrix
 
@@ -46,33 +44,21 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=32)
     ap.add_argument("--gpu", type=int)
     args = ap.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = timing.commit()
     for meshes in (1, 500):
         s = scene(meshes, 1000)
         with rawk.Renderer(args.size, args.size, gpu=args.gpu) as r:
-            draw = time_draw(r, s, args.frames)
+            draw = timing.frames(r, s, args.frames, warmup=5).draw_ms
             real = moderngl.VertexArray.render
             moderngl.VertexArray.render = lambda *a, **k: None
             try:
-                no_draw = time_draw(r, s, args.frames)
+                no_draw = timing.frames(r, s, args.frames, warmup=5).draw_ms
             finally:
                 moderngl.VertexArray.render = real
             print(json.dumps({"meshes": meshes, "lights": len(s.lights), "size": args.size,
-                              "draw_ms": round(statistics.median(draw), 3),
-                              "no_draw_ms": round(statistics.median(no_draw), 3),
+                              "draw_ms": round(draw, 3),
+                              "no_draw_ms": round(no_draw, 3),
                               "renderer": r.ctx.info["GL_RENDERER"], "commit": commit}), flush=True)
-
-
-def time_draw(r: rawk.Renderer, s: rawk.Scene, frames: int, warmup: int = 5) -> list[float]:
-    times = []
-    for i in range(frames + warmup):
-        t0 = time.perf_counter()
-        r.draw(s)
-        dt = time.perf_counter() - t0
-        r.ctx.finish()
-        if i >= warmup:
-            times.append(dt * 1e3)
-    return times
 
 
 if __name__ == "__main__":

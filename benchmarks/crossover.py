@@ -14,12 +14,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import subprocess
-import time
 
 import peer
 import rawk
+import timing
 from rawk.demo import demo_scene
 
 
@@ -28,18 +26,6 @@ def build(kind: str, n: int) -> rawk.Scene:
         return demo_scene(lights=n)
     items, palette = peer.layout(0)
     return peer.rawk_scene(peer.build_geometry(), items, palette, "local", n, 0)
-
-
-def measure(r: rawk.Renderer, scene: rawk.Scene, frames: int, warmup: int = 3) -> tuple[float, float]:
-    gpu, wall = [], []
-    for i in range(frames + warmup):
-        t0 = time.perf_counter()
-        r.draw(scene)
-        r.ctx.finish()
-        if i >= warmup:
-            wall.append((time.perf_counter() - t0) * 1e3)
-            gpu.append(sum(r.pipeline.timers.collect_now().values()))
-    return statistics.median(gpu), statistics.median(wall)
 
 
 def main() -> None:
@@ -52,14 +38,15 @@ def main() -> None:
     ap.add_argument("--plot")
     ap.add_argument("--gpu", type=int)
     args = ap.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = timing.commit()
     rows = []
     for n in args.lights:
         scene = build(args.scene, n)
         for pipeline in ("prepass", "forward"):
             settings = rawk.Settings(pipeline=pipeline, aa="none", **{"sss.mode": "off", "bloom.strength": 0.0})
             with rawk.Renderer(args.width, args.height, gpu=args.gpu, settings=settings) as r:
-                gpu_ms, wall_ms = measure(r, scene, args.frames)
+                t = timing.frames(r, scene, args.frames)
+                gpu_ms, wall_ms = t.gpu_total_ms, t.wall_ms
                 row = {"scene": args.scene, "pipeline": pipeline, "lights": len(scene.lights), "size": [args.width, args.height],
                        "gpu_ms": round(gpu_ms, 3), "wall_ms": round(wall_ms, 3),
                        "renderer": r.ctx.info["GL_RENDERER"], "commit": commit}

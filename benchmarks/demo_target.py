@@ -15,13 +15,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import subprocess
-import time
 
 import numpy as np
 
 import rawk
+import timing
 from rawk.demo import HALL, demo_scene
 
 
@@ -47,28 +45,17 @@ def main() -> None:
     ap.add_argument("--gpu", type=int)
     args = ap.parse_args()
     overrides = rawk.settings.parse_assignments(args.overrides)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = timing.commit()
     scene = loaded_demo()
     with rawk.Renderer(args.width, args.height, gpu=args.gpu, settings=rawk.Settings(preset=args.preset, **overrides)) as r:
-        stages: dict[str, list[float]] = {}
-        wall, rendered = [], []
-        for i in range(args.frames + 5):
-            t0 = time.perf_counter()
-            stats = r.draw(scene)
-            r.ctx.finish()
-            if i >= 5:
-                wall.append((time.perf_counter() - t0) * 1e3)
-                rendered.append(stats.get("shadow_maps_rendered", 0))
-                for k, v in r.pipeline.timers.collect_now().items():
-                    stages.setdefault(k, []).append(v)
-        gpu = {k: statistics.median(v) for k, v in stages.items()}
-        total = sum(gpu.values())
+        t = timing.frames(r, scene, args.frames, warmup=5)
+        gpu, total, stats = t.gpu_ms, sum(t.gpu_ms.values()), t.stats[-1]
         print(json.dumps({"size": [args.width, args.height], "preset": args.preset, "set": args.overrides,
                           "lights": len(scene.lights), "shadowed": sum(l.shadows for l in scene.lights),
-                          "gpu_ms_total": round(total, 3), "wall_ms": round(statistics.median(wall), 3),
+                          "gpu_ms_total": round(total, 3), "wall_ms": round(t.wall_ms, 3),
                           "gpu_ms": {k: round(v, 3) for k, v in gpu.items()},
                           "share": {k: round(v / total, 3) for k, v in gpu.items()},
-                          "maps_rendered_per_frame": max(rendered), "stages": stats["stages"],
+                          "maps_rendered_per_frame": max(st.get("shadow_maps_rendered", 0) for st in t.stats), "stages": stats["stages"],
                           "shadow_batches": stats.get("shadow_batches"),
                           "renderer": r.ctx.info["GL_RENDERER"], "commit": commit}), flush=True)
 

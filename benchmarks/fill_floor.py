@@ -16,12 +16,12 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 
 import moderngl
 import numpy as np
 
 import rawk
+import timing
 from rawk.demo import demo_scene
 from rawk.stages.lighting import LightingStage
 
@@ -88,7 +88,7 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=10)
     ap.add_argument("--gpu", type=int)
     args = ap.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = timing.commit()
     w, h = args.width, args.height
     scene = demo_scene(lights=args.lights)
     with rawk.Renderer(w, h, gpu=args.gpu) as r:
@@ -98,13 +98,7 @@ def main() -> None:
     for bounds in ("gs", "fullscreen"):
         settings = rawk.Settings(light_bounds=bounds, light_buffer="rgba16f")
         with rawk.Renderer(w, h, gpu=args.gpu, settings=settings) as r:
-            times = []
-            for i in range(args.frames + 3):
-                r.draw(scene)
-                r.ctx.finish()
-                if i >= 3:
-                    times.append(r.pipeline.timers.collect_now()["lighting"])
-            ms = statistics.median(times)
+            ms = timing.frames(r, scene, args.frames).gpu_ms["lighting"]
         count_settings = rawk.Settings(light_bounds=bounds, light_buffer="rgba32f")
         with rawk.Renderer(w, h, gpu=args.gpu, settings=count_settings) as r:
             pixels = covered_pixels(r, scene)

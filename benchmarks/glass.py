@@ -7,9 +7,9 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 
 import rawk
+import timing
 from rawk.demo import demo_scene
 from rawk.meshes import primitive
 from rawk.scene import transform_matrix
@@ -34,7 +34,7 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=720)
     ap.add_argument("--frames", type=int, default=10)
     args = ap.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = timing.commit()
     scene = glass_scene()
     for mode in ("sorted", "wboit"):
         with rawk.Renderer(args.width, args.height, settings=rawk.Settings(transparency=mode)) as r:

@@ -10,27 +10,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import subprocess
-import time
 
 import rawk
+import timing
 from rawk.demo import demo_scene
 
 
-def measure(r: rawk.Renderer, scene: rawk.Scene, frames: int, warmup: int = 3) -> dict:
-    gpu: dict[str, list[float]] = {}
-    cpu = []
-    for i in range(frames + warmup):
-        t0 = time.perf_counter()
-        stats = r.draw(scene)
-        cpu.append((time.perf_counter() - t0) * 1e3)
-        r.ctx.finish()
-        if i >= warmup:
-            for k, v in r.pipeline.timers.collect_now().items():
-                gpu.setdefault(k, []).append(v)
-    return {"gpu_ms": {k: round(statistics.median(v), 3) for k, v in gpu.items()},
-            "python_ms": round(statistics.median(cpu[warmup:]), 3), "stages": stats["stages"]}
+def measure(r: rawk.Renderer, scene: rawk.Scene, frames: int) -> dict:
+    t = timing.frames(r, scene, frames)
+    return {"gpu_ms": {k: round(v, 3) for k, v in t.gpu_ms.items()},
+            "python_ms": round(t.draw_ms, 3), "stages": t.stats[-1]["stages"]}
 
 
 def main() -> None:
@@ -41,7 +30,7 @@ def main() -> None:
     ap.add_argument("--lights", type=int, nargs="*", default=[400, 1000])
     ap.add_argument("--gpu", type=int)
     args = ap.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = timing.commit()
     for n in args.lights:
         scene = demo_scene(lights=n)
         for bounds in ("gs", "fullscreen"):

@@ -11,12 +11,12 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
 import tempfile
 
 import numpy as np
 
 import rawk
+import timing
 from rawk.meshes import primitive
 from rawk.scene import transform_matrix
 
@@ -39,7 +39,7 @@ def main() -> None:
     ap.add_argument("--resolution", type=int, nargs="*", default=[256, 1024])
     ap.add_argument("--frames", type=int, default=12)
     args = ap.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = timing.commit()
     for n in args.triangles:
         scene = occluder_scene(n)
         tris = sum(p.geometry.indices.shape[0] for m in scene.meshes for p in m.parts)

@@ -12,23 +12,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import statistics
-import subprocess
 
 import rawk
+import timing
 from rawk.demo import demo_scene
 from rawk.stages.skin import MASKS
 
 
-def measure(r: rawk.Renderer, scene: rawk.Scene, frames: int, warmup: int = 3) -> dict:
-    gpu: dict[str, list[float]] = {}
-    for i in range(frames + warmup):
-        stats = r.draw(scene)
-        r.ctx.finish()
-        if i >= warmup:
-            for k, v in r.pipeline.timers.collect_now().items():
-                gpu.setdefault(k, []).append(v)
-    return {"gpu_ms": {k: round(statistics.median(v), 3) for k, v in gpu.items()}, "stages": stats["stages"]}
+def measure(r: rawk.Renderer, scene: rawk.Scene, frames: int) -> dict:
+    t = timing.frames(r, scene, frames)
+    return {"gpu_ms": {k: round(v, 3) for k, v in t.gpu_ms.items()}, "stages": t.stats[-1]["stages"]}
 
 
 def run(args, scene, settings: dict, mask: str = "stencil") -> dict:
@@ -50,7 +43,7 @@ def main() -> None:
     ap.add_argument("--width-sss", type=float, default=0.15, help="sss.width for the demo's bust")
     ap.add_argument("--gpu", type=int)
     args = ap.parse_args()
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    commit = timing.commit()
     scene = demo_scene()
     plain = {"bloom.strength": 0.0, "aa": "none", "sss.width": args.width_sss}
     configs = [({**plain, "sss.mode": mode, "sss.samples": n}, mask)
