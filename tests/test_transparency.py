@@ -46,15 +46,22 @@ def lit_plane(height, albedo, w, h, light, ambient, specular=0.0, power=24.0):
     return np.asarray(ambient) * a + (att * ndl)[..., None] * c * (a + spec[..., None] * specular), p
 
 
-def test_half_transparent_pane_over_a_lit_plane(render):
-    scene = floor_scene()
-    light = scene.add_light(rawk.PointLight(**LIGHT))
-    scene.add_mesh(primitive("plane", size=[2, 2]), material=glass((0.9, 0.3, 0.2), 0.5, specular=0.4),
+def pane_over_floor(render, light, size, albedo, opacity, specular, ambient=(0.05, 0.05, 0.05), w=48, h=48):
+    """A glass pane of side ``size`` at y = 1 over the lit floor: the scene, its frame, the
+    closed-form pane and floor radiance, and where each pixel's ray meets the pane's plane."""
+    scene = floor_scene(ambient)
+    scene.add_light(light)
+    scene.add_mesh(primitive("plane", size=[size, size]), material=glass(albedo, opacity, specular=specular),
                    transform=transform_matrix((0, 1.0, 0)))
-    w = h = 48
     frame = render(scene, w, h, **EXACT)
-    pane, p = lit_plane(1.0, (0.9, 0.3, 0.2), w, h, light, scene.ambient, specular=0.4)
+    pane, p = lit_plane(1.0, albedo, w, h, light, scene.ambient, specular=specular)
     floor, _ = lit_plane(0.0, (0.7, 0.7, 0.7), w, h, light, scene.ambient)
+    return scene, frame, pane, floor, p
+
+
+def test_half_transparent_pane_over_a_lit_plane(render):
+    w = h = 48
+    scene, frame, pane, floor, p = pane_over_floor(render, rawk.PointLight(**LIGHT), 2, (0.9, 0.3, 0.2), 0.5, 0.4)
     inside = (np.abs(p[..., 0]) < 0.95) & (np.abs(p[..., 2]) < 0.95)
     outside = (np.abs(p[..., 0]) > 1.05) | (np.abs(p[..., 2]) > 1.05)
     assert inside.sum() > 100 and outside.sum() > 100
@@ -69,15 +76,8 @@ def test_half_transparent_pane_over_a_lit_plane(render):
 
 def test_a_pane_under_a_rotated_ellipsoidal_light(render):
     # A long, thin, turned light: its footprint on the pane must be the rotated ellipse.
-    scene = floor_scene(ambient=(0, 0, 0))
-    light = scene.add_light(rawk.EllipsoidLight(position=(0.1, 1.3, 0.0), radii=(1.6, 0.8, 0.4),
-                                                rotation=(0, 35, 0), intensity=2.0))
-    scene.add_mesh(primitive("plane", size=[3, 3]), material=glass((0.8, 0.8, 0.8), 0.6, specular=0.3),
-                   transform=transform_matrix((0, 1.0, 0)))
-    w = h = 48
-    frame = render(scene, w, h, **EXACT)
-    pane, p = lit_plane(1.0, (0.8, 0.8, 0.8), w, h, light, scene.ambient, specular=0.3)
-    floor, _ = lit_plane(0.0, (0.7, 0.7, 0.7), w, h, light, scene.ambient)
+    light = rawk.EllipsoidLight(position=(0.1, 1.3, 0.0), radii=(1.6, 0.8, 0.4), rotation=(0, 35, 0), intensity=2.0)
+    _, frame, pane, floor, p = pane_over_floor(render, light, 3, (0.8, 0.8, 0.8), 0.6, 0.3, ambient=(0, 0, 0))
     inside = (np.abs(p[..., 0]) < 1.45) & (np.abs(p[..., 2]) < 1.45)
     expected = 0.6 * pane + 0.4 * floor
     assert inside.sum() > 300 and pane[inside].max() > 0.3 and (pane[inside] == 0).any()
