@@ -65,32 +65,33 @@ class Opaque:
     items: list[DrawItem]
     batches: list[Batch]
     models: np.ndarray       # (N, 4, 4) float64
-    materials: np.ndarray    # (N, 2, 4) float32: albedo rgb + 0, specular rgb + power
+    materials: np.ndarray    # (N, 2, 4) float32: albedo rgb + mirrored (0/1), specular rgb + power
     spheres: np.ndarray      # (N, 4) world bounding spheres
 
     @classmethod
     def build(cls, items: list[DrawItem], kind_order: dict[str, int]) -> "Opaque":
         items = [it for it in items if it.kind != "transparent"]
-        mirrored = {id(it): bool(np.linalg.det(it.model[:3, :3]) < 0) for it in items}
+        n = len(items)
+        models = np.array([it.model for it in items]).reshape(n, 4, 4)
+        flip = np.linalg.det(models[:, :3, :3]) < 0
         # A stable sort keeps the scene's order inside a batch; kinds first so the stencil
         # reference changes once per kind.
-        items.sort(key=lambda it: (kind_order[it.kind], id(it.mesh), it.texture.glo, mirrored[id(it)]))
+        order = sorted(range(n), key=lambda i: (kind_order[items[i].kind], id(items[i].mesh),
+                                                items[i].texture.glo, flip[i]))
+        items, models, flip = [items[i] for i in order], models[order], flip[order]
         batches: list[Batch] = []
         for i, it in enumerate(items):
             last = batches[-1] if batches else None
             if (last and last.mesh is it.mesh and last.texture is it.texture and last.kind == it.kind
-                    and last.mirrored == mirrored[id(it)]):
+                    and last.mirrored == flip[i]):
                 last.count += 1
             else:
-                batches.append(Batch(it.mesh, it.texture, it.kind, mirrored[id(it)], i, 1))
-        n = len(items)
+                batches.append(Batch(it.mesh, it.texture, it.kind, bool(flip[i]), i, 1))
         materials = np.zeros((n, 2, 4), np.float32)
         for i, it in enumerate(items):
-            materials[i, 0, :3] = it.albedo
+            materials[i, 0] = (*it.albedo, flip[i])
             materials[i, 1] = (*it.specular, it.power)
-        return cls(items, batches,
-                   np.array([it.model for it in items]).reshape(n, 4, 4),
-                   materials, np.array([it.sphere for it in items]).reshape(n, 4))
+        return cls(items, batches, models, materials, np.array([it.sphere for it in items]).reshape(n, 4))
 
 
 def bounding_sphere(geometry, model: np.ndarray) -> np.ndarray:

@@ -39,6 +39,8 @@ class GeometryStage(Stage):
 
     def __init__(self) -> None:
         self._instances: moderngl.Texture | None = None
+        self._staging: np.ndarray | None = None   # the texture's contents, reused across frames
+        self._staged = None                       # the Opaque whose materials it holds
 
     def needed(self, scene, settings) -> bool:
         return settings.pipeline == "prepass"
@@ -55,17 +57,20 @@ class GeometryStage(Stage):
         if self._instances is not None:
             self._instances.release()
             self._instances = None
+        self._staging = self._staged = None
 
     def _upload(self, io, opaque) -> None:
         """Every instance's matrices and material into the instance texture, in one write."""
         n = len(opaque.items)
         rows = -(-n // INSTANCES_PER_ROW)
+        if self._staged is not opaque:          # new items: materials and flags, once
+            self._staging = np.zeros((rows * INSTANCES_PER_ROW, INSTANCE_TEXELS, 4), np.float32)
+            self._staging[:n, 7:9] = opaque.materials
+            self._staged = opaque
+        data = self._staging
         mv = io.view.view @ opaque.models
-        data = np.zeros((rows * INSTANCES_PER_ROW, INSTANCE_TEXELS, 4), np.float32)
         data[:n, 0:4, :] = mv.transpose(0, 2, 1)                 # columns
-        data[:n, 4:7, :3] = np.linalg.inv(mv[:, :3, :3])         # rows of the inverse =
-        data[:n, 7:9] = opaque.materials                         # columns of its transpose
-        data[:n, 7, 3] = np.linalg.det(mv[:, :3, :3]) < 0
+        data[:n, 4:7, :3] = np.linalg.inv(mv[:, :3, :3])         # inverse's rows = columns of the normal matrix
         width = INSTANCES_PER_ROW * INSTANCE_TEXELS
         limit = io.ctx.info["GL_MAX_TEXTURE_SIZE"]
         if rows > limit:
@@ -73,10 +78,11 @@ class GeometryStage(Stage):
                                f"{limit * INSTANCES_PER_ROW}")
         if self._instances is None or self._instances.height < rows:
             grown = min(max(rows, 2 * (self._instances.height if self._instances else 0), 4), limit)
-            self.release()
+            if self._instances is not None:
+                self._instances.release()
             self._instances = io.ctx.texture((width, grown), 4, dtype="f4")
             self._instances.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self._instances.write(data.tobytes(), viewport=(0, 0, width, rows))
+        self._instances.write(data, viewport=(0, 0, width, rows))
 
     def execute(self, io) -> None:
         ctx, view, gl = io.ctx, io.view, io.gl
