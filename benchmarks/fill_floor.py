@@ -23,7 +23,7 @@ import numpy as np
 import rawk
 import timing
 from rawk.demo import demo_scene
-from rawk.stages.lighting import LightingStage
+from rawk.stages.lighting import light_fragments
 
 LAYERS = 32   # full-screen triangles per timed draw: long enough for the timer to resolve
 
@@ -61,23 +61,10 @@ def blend_floor(ctx: moderngl.Context, width: int, height: int, frames: int) -> 
     return LAYERS * width * height / statistics.median(times) / 1e9
 
 
-class _Counting(LightingStage):
-    count_pixels = True
-
-
 def covered_pixels(r: rawk.Renderer, scene: rawk.Scene) -> int:
     """Fragments the light pass's boxes send to the shader in one frame (after the depth
     test, before any discard)."""
-    stages = r.pipeline.stages
-    i = next(k for k, st in enumerate(stages) if isinstance(st, LightingStage))
-    original, stages[i] = stages[i], _Counting()
-    try:
-        r.draw(scene)
-        light = r.pipeline.textures["light"]
-        data = np.frombuffer(light.read(), np.float32).reshape(-1, 4)
-        return int(round(float(data[:, 0].astype(np.float64).sum())))
-    finally:
-        stages[i] = original
+    return int(light_fragments(r, scene).astype(np.float64).sum().round())
 
 
 def main() -> None:

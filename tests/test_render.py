@@ -179,18 +179,9 @@ def test_stats_name_every_stage_with_a_time(render):
     assert stats["gpu_bytes"] > 16 * 16 * (8 * 3 + 4 + 4 + 8 + 8 + 4)
 
 
-class _CountingLights(rawk.stages.LightingStage):
-    count_pixels = True   # each light's fragments that pass the depth test add 1 to light.r
-
-
 def light_fragments(gl_ctx, scene, w, h):
     with rawk.Renderer(w, h, settings=rawk.Settings(light_buffer="rgba32f"), ctx=gl_ctx) as r:
-        stages = r.pipeline.stages
-        i = next(k for k, st in enumerate(stages) if isinstance(st, rawk.stages.LightingStage))
-        stages[i] = _CountingLights()
-        r.draw(scene)
-        light = np.frombuffer(r.pipeline.textures["light"].read(), np.float32).reshape(h, w, 4)
-        return light[::-1, :, 0]   # row 0 at the top, as in a Frame
+        return rawk.stages.lighting.light_fragments(r, scene)
 
 
 def test_light_boxes_skip_surfaces_beyond_the_lights_reach(gl_ctx, render):

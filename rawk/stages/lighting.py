@@ -3,7 +3,9 @@ ellipsoid's screen box, summed additively into the light buffer (Engel's light p
 from __future__ import annotations
 
 import moderngl
+import numpy as np
 
+from ..errors import SettingsError
 from .base import Stage, Target
 
 
@@ -52,7 +54,7 @@ class LightingStage(Stage):
         fbo.depth_mask = depth_mask
         ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
 
-    # True in a subclass that measures coverage (each box's fragments add 1 to light.r).
+    # Set by light_fragments(): each box's fragments add 1 to light.r instead of shading.
     count_pixels = False
 
     def _program(self, io, shadows: bool) -> moderngl.Program:
@@ -77,3 +79,21 @@ class LightingStage(Stage):
         ctx.enable(moderngl.BLEND)
         ctx.blend_equation = moderngl.FUNC_ADD
         ctx.blend_func = moderngl.ONE, moderngl.ONE
+
+
+def light_fragments(renderer, scene) -> np.ndarray:
+    """Per pixel (row 0 at the top), how many light boxes sent it to the light shader in one
+    frame of ``scene``: after the depth test, before any discard — the light pass's shading
+    work. A measurement: the frame is drawn with the counting variant of the light shader,
+    into the light buffer, which must be ``rgba32f`` for the counts to be exact."""
+    if renderer.settings.light_buffer != "rgba32f":
+        raise SettingsError("light_fragments: counts need light_buffer=rgba32f")
+    stage = next(st for st in renderer.pipeline.stages if isinstance(st, LightingStage))
+    stage.count_pixels = True
+    try:
+        renderer.draw(scene)
+    finally:
+        stage.count_pixels = False
+    tex = renderer.pipeline.textures["light"]
+    light = np.frombuffer(tex.read(), np.float32).reshape(tex.height, tex.width, 4)
+    return light[::-1, :, 0].copy()
