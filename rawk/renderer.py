@@ -96,6 +96,9 @@ class Renderer:
         self._in_flight: deque[tuple[dict[str, Any], list[tuple[moderngl.Buffer, _Layout]]]]
         self._in_flight = deque()
         self._spare: list[moderngl.Buffer] = []
+        # Per-frame results kept while their inputs are unchanged (effective_settings, view).
+        self._layered: tuple | None = None
+        self._framed: tuple | None = None
         self.resize(width, height)
 
     def resize(self, width: int, height: int) -> None:
@@ -108,7 +111,7 @@ class Renderer:
         # Layered once per (settings object, scene version): a frame builds no Settings.
         # Identity, not equality: Settings that compare equal can differ in what they set
         # explicitly, and that decides what the scene's settings may override.
-        cached = getattr(self, "_layered", None)
+        cached = self._layered
         if cached is None or cached[0] is not self.settings or cached[1] != (id(scene), scene.version):
             cached = (self.settings, (id(scene), scene.version), self.settings.layered(scene.settings or {}))
             self._layered = cached
@@ -118,7 +121,7 @@ class Renderer:
         # Built again only after something changed: a new Camera stamps a version, and an
         # unchanged stamp is what lets the scene sync skip its work.
         aspect = self.width / self.height
-        cached = getattr(self, "_framed", None)
+        cached = self._framed
         if cached is None or cached[:3] != (id(scene), aspect, last_stamp()):
             camera = scene.frame_camera(aspect=aspect)
             cached = (id(scene), aspect, last_stamp(), camera)

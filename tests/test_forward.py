@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 from test_render import ANGLED, TOP, exact_plane, plane_scene, random_lights
+from test_transparency import EXACT
 
 import rawk
 from rawk.meshes import primitive
 from rawk.scene import transform_matrix
 
-EXACT = dict(specular="rgb", light_buffer="rgba32f", aa="none", bloom__strength=0.0)
 
 
 def test_forward_is_the_exact_model_on_a_glossy_plane(render):
