@@ -9,7 +9,7 @@ from __future__ import annotations
 import moderngl
 import numpy as np
 
-from ..errors import ContextError
+from ..gpu_scene import vertex_content
 from .base import Stage, Target
 
 # Material ids in the stencil and in gbuffer.albedo.a (exact in fp16). 0 is also what the
@@ -19,12 +19,16 @@ MATERIAL_ID = {"opaque": 0, "skin": 1}
 GL_ALWAYS, GL_KEEP, GL_REPLACE = 0x0207, 0x1E00, 0x1E01
 
 
-# Per instance, INSTANCE_TEXELS RGBA32F texels of the instance texture (gbuffer.vert reads
-# them by gl_InstanceID): model-view columns 0-3, normal-matrix columns 0-2 (w unused),
-# albedo + mirrored flag, specular + power. A texture, not vertex attributes, because GL 3.3
-# has no base instance: one upload serves every batch, each draw passes its first row.
-INSTANCE_TEXELS = 9
-INSTANCES_PER_ROW = 113      # 1017 texels: under GL 3.3's minimum texture size of 1024
+# Per instance, INSTANCE_VEC4S vec4 vertex attributes (divisor 1) of one buffer, in this
+# order: model-view columns 0-3, normal-matrix columns 0-2 (w unused), albedo + mirrored
+# flag, specular + power. GL 3.3 has no base instance, so each batch's vertex array binds
+# them at its first instance's offset; a per-vertex fetch from a texture instead costs
+# twice the pass on llvmpipe (BENCHMARKS.md).
+INSTANCE_ATTRS = ("i_model_view0", "i_model_view1", "i_model_view2", "i_model_view3",
+                  "i_normal0", "i_normal1", "i_normal2", "i_albedo", "i_specular")
+INSTANCE_VEC4S = len(INSTANCE_ATTRS)
+INSTANCE_BYTES = INSTANCE_VEC4S * 16
+MIN_INSTANCES = 64
 
 
 class GeometryStage(Stage):
@@ -38,9 +42,10 @@ class GeometryStage(Stage):
     }
 
     def __init__(self) -> None:
-        self._instances: moderngl.Texture | None = None
-        self._staging: np.ndarray | None = None   # the texture's contents, reused across frames
+        self._buffer: moderngl.Buffer | None = None
+        self._staging: np.ndarray | None = None   # the buffer's contents, reused across frames
         self._staged = None                       # the Opaque whose materials it holds
+        self._vaos: dict[tuple[int, int], moderngl.VertexArray] = {}   # (program, batch first)
 
     def needed(self, scene, settings) -> bool:
         return settings.pipeline == "prepass"
@@ -50,45 +55,59 @@ class GeometryStage(Stage):
 
     @property
     def nbytes(self) -> int:
-        t = self._instances
-        return t.width * t.height * 16 if t is not None else 0
+        return self._buffer.size if self._buffer is not None else 0
+
+    def _drop_vaos(self) -> None:
+        for vao in self._vaos.values():
+            vao.release()
+        self._vaos.clear()
 
     def release(self) -> None:
-        if self._instances is not None:
-            self._instances.release()
-            self._instances = None
+        self._drop_vaos()
+        if self._buffer is not None:
+            self._buffer.release()
+            self._buffer = None
         self._staging = self._staged = None
 
     def _upload(self, io, opaque) -> None:
-        """Every instance's matrices and material into the instance texture, in one write."""
+        """Every instance's matrices and material into the instance buffer, in one write."""
         n = len(opaque.items)
-        rows = -(-n // INSTANCES_PER_ROW)
-        if self._staged is not opaque:          # new items: materials and flags, once
-            self._staging = np.zeros((rows * INSTANCES_PER_ROW, INSTANCE_TEXELS, 4), np.float32)
-            self._staging[:n, 7:9] = opaque.materials
+        if self._staged is not opaque:          # new items: materials, flags and batches, once
+            self._staging = np.zeros((n, INSTANCE_VEC4S, 4), np.float32)
+            self._staging[:, 7:9] = opaque.materials
             self._staged = opaque
+            self._drop_vaos()
         data = self._staging
         mv = io.view.view @ opaque.models
-        data[:n, 0:4, :] = mv.transpose(0, 2, 1)                 # columns
-        data[:n, 4:7, :3] = np.linalg.inv(mv[:, :3, :3])         # inverse's rows = columns of the normal matrix
-        width = INSTANCES_PER_ROW * INSTANCE_TEXELS
-        limit = io.ctx.info["GL_MAX_TEXTURE_SIZE"]
-        if rows > limit:
-            raise ContextError(f"{n} opaque mesh parts exceed this GPU's instance-texture limit of "
-                               f"{limit * INSTANCES_PER_ROW}")
-        if self._instances is None or self._instances.height < rows:
-            grown = min(max(rows, 2 * (self._instances.height if self._instances else 0), 4), limit)
-            if self._instances is not None:
-                self._instances.release()
-            self._instances = io.ctx.texture((width, grown), 4, dtype="f4")
-            self._instances.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self._instances.write(data, viewport=(0, 0, width, rows))
+        data[:, 0:4, :] = mv.transpose(0, 2, 1)                  # columns
+        data[:, 4:7, :3] = np.linalg.inv(mv[:, :3, :3])          # inverse's rows = columns of the normal matrix
+        # Room for at least MIN_INSTANCES, grown by doubling, given back when the parts
+        # fall under a quarter of it.
+        held = self._buffer.size if self._buffer is not None else 0
+        need = max(data.nbytes, MIN_INSTANCES * INSTANCE_BYTES)
+        if held < need or held > 4 * need:
+            self._drop_vaos()
+            if self._buffer is not None:
+                self._buffer.release()
+            self._buffer = io.ctx.buffer(reserve=need if held > need else max(need, 2 * held))
+        self._buffer.write(data)
+
+    def _vao(self, io, prog, batch) -> moderngl.VertexArray:
+        """The batch's mesh with its instances' attributes bound from ``batch.first`` on."""
+        key = (prog.glo, batch.first)
+        vao = self._vaos.get(key)
+        if vao is None:
+            vao = io.ctx.vertex_array(prog, [vertex_content(prog, batch.mesh)], batch.mesh.ibo)
+            for k, name in enumerate(INSTANCE_ATTRS):
+                if name in prog:
+                    vao.bind(prog[name].location, "f", self._buffer, "4f", divisor=1,
+                             offset=batch.first * INSTANCE_BYTES + 16 * k, stride=INSTANCE_BYTES)
+            self._vaos[key] = vao
+        return vao
 
     def execute(self, io) -> None:
         ctx, view, gl = io.ctx, io.view, io.gl
-        prog = io.programs.get("geometry/gbuffer.vert", "geometry/gbuffer.frag",
-                               defines={"INSTANCES_PER_ROW": INSTANCES_PER_ROW,
-                                        "INSTANCE_TEXELS": INSTANCE_TEXELS})
+        prog = io.programs.get("geometry/gbuffer.vert", "geometry/gbuffer.frag")
         fbo = io.framebuffer(["gbuffer.normal", "gbuffer.albedo", "gbuffer.specular", "depth"], "zbuffer")
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -99,8 +118,7 @@ class GeometryStage(Stage):
         opaque = io.gpu.opaque(MATERIAL_ID)
         if opaque.items:
             self._upload(io, opaque)
-            self._instances.use(1)
-        io.uniforms(prog, u_proj=view.proj, s_albedo=0, s_instances=1)
+        io.uniforms(prog, u_proj=view.proj, s_albedo=0)
         # A closed mesh's back faces are culled unless the eye may be inside one of the
         # batch's instances: within its bounding sphere grown by the near plane's reach.
         eye = np.asarray(view.camera.position, np.float64)
@@ -120,9 +138,8 @@ class GeometryStage(Stage):
                 # Where the depth test passes, the stencil takes the material id.
                 gl.stencil(True, func=GL_ALWAYS, ref=material, op=(GL_KEEP, GL_KEEP, GL_REPLACE))
                 io.uniforms(prog, u_material=float(material))
-            io.uniforms(prog, u_first=batch.first)
             batch.texture.use(0)
-            io.gpu.vao(prog, batch.mesh).render(moderngl.TRIANGLES, instances=batch.count)
+            self._vao(io, prog, batch).render(moderngl.TRIANGLES, instances=batch.count)
         gl.stencil(False)
         ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
         ctx.cull_face = "back"
