@@ -35,32 +35,43 @@ _OUTPUTS = (("color", 3), ("hdr", 3), ("depth", 1))
 
 @dataclass(frozen=True)
 class _Layout:
-    """How one target's bytes read back: its shape, element type and the channels kept."""
+    """How one target reads back: the channels kept, in the target's own element type (GL
+    drops the other channels while it copies: numpy's strided copy of them costs ~5x)."""
     height: int
     width: int
-    components: int
-    dtype: type
     channels: int
+    gl_dtype: str        # moderngl's: "f1" (normalised bytes), "f2", "f4"
 
     @classmethod
     def of(cls, tex: moderngl.Texture, channels: int) -> "_Layout":
-        return cls(tex.height, tex.width, tex.components, _NUMPY[tex.dtype], channels)
+        return cls(tex.height, tex.width, channels, tex.dtype)
+
+    @property
+    def dtype(self) -> type:
+        return _NUMPY[self.gl_dtype]
 
     @property
     def nbytes(self) -> int:
-        return self.height * self.width * self.components * np.dtype(self.dtype).itemsize
+        return self.height * self.width * self.channels * np.dtype(self.dtype).itemsize
+
+    def read(self, fbo: moderngl.Framebuffer, into: moderngl.Buffer | None = None) -> bytes | None:
+        box = (0, 0, self.width, self.height)
+        if into is not None:
+            fbo.read_into(into, box, components=self.channels, dtype=self.gl_dtype, alignment=1)
+            return None
+        return fbo.read(box, components=self.channels, dtype=self.gl_dtype, alignment=1)
 
     def image(self, data: bytes) -> np.ndarray:
         """The bytes as an H x W x channels array, flipped so row 0 is the top (one copy,
         converted to float32 on the way where the target is fp16)."""
-        raw = np.frombuffer(data, dtype=self.dtype)
-        img = raw.reshape(self.height, self.width, self.components)[::-1, :, :self.channels]
-        return np.array(img, dtype=np.float32 if self.dtype == np.float16 else self.dtype)
+        img = np.frombuffer(data, dtype=self.dtype).reshape(self.height, self.width, self.channels)[::-1]
+        return img.astype(np.float32 if self.dtype == np.float16 else self.dtype)
 
 
-def _read(tex: moderngl.Texture, channels: int) -> np.ndarray:
-    """A texture as an H x W x channels array, flipped so row 0 is the top."""
-    return _Layout.of(tex, channels).image(tex.read())
+def _read(pipeline: Pipeline, tex: moderngl.Texture, channels: int) -> np.ndarray:
+    """A target as an H x W x channels array, flipped so row 0 is the top."""
+    layout = _Layout.of(tex, channels)
+    return layout.image(layout.read(pipeline.framebuffer((tex,), None)))
 
 
 def _frame(color: np.ndarray, hdr: np.ndarray, depth: np.ndarray, stats: dict[str, Any]) -> Frame:
@@ -152,8 +163,7 @@ class Renderer:
     def render(self, scene: Scene, camera: Camera | None = None) -> Frame:
         """Render ``scene`` and read colour, HDR radiance and depth back to numpy."""
         stats = self.draw(scene, camera)
-        tex = self.pipeline.textures
-        arrays = [_read(tex[name], channels) for name, channels in _OUTPUTS]
+        arrays = [_read(self.pipeline, self.pipeline.textures[name], channels) for name, channels in _OUTPUTS]
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
         return _frame(*arrays, stats)
@@ -174,7 +184,8 @@ class Renderer:
                 buf = self.ctx.buffer(reserve=layout.nbytes)
             else:
                 self._spare.remove(buf)
-            tex.read_into(buf)   # into a GL_PIXEL_PACK_BUFFER: queued, not waited for
+            # into a GL_PIXEL_PACK_BUFFER: queued, not waited for
+            layout.read(self.pipeline.framebuffer((tex,), None), into=buf)
             reads.append((buf, layout))
         self._in_flight.append((stats, reads))
 

@@ -74,7 +74,7 @@ def test_bloom_adds_strength_times_the_bright_energy_far_and_wide(gl_ctx, thresh
     settings = {"bloom.strength": strength, "bloom.threshold": threshold, "aa": "none"}
     with rawk.Renderer(width, 64, settings=rawk.Settings.from_dict(settings), ctx=gl_ctx) as r:
         frame = r.render(hot_spot_scene())
-        post = _read(r.pipeline.textures["post"], 3).astype(np.float64)
+        post = _read(r.pipeline, r.pipeline.textures["post"], 3).astype(np.float64)
     hdr = frame.hdr.astype(np.float64)
     lum = hdr @ [0.2126, 0.7152, 0.0722]
     bright = hdr * (np.maximum(lum - threshold, 0) / np.maximum(lum, 1e-4))[..., None]
