@@ -106,6 +106,7 @@ class FrameIO:
         self.stats: dict = {}          # stage-specific figures, merged into frame.stats
         self._shared: dict = {}
         self._pipeline = pipeline
+        self.absorbed: Stage | None = None   # the next stage, when the running one does its work
 
     def share(self, name: str, value) -> None:
         """Hand a non-texture result (the shadow batches) to later stages of this frame."""
@@ -298,13 +299,29 @@ class Pipeline:
         for stage in self.stages:
             if stage not in active:
                 stage.release()
-        wanted: dict[str, Target] = {}
+        # (stage, the following stage it absorbs or None)
+        plan: list[tuple[Stage, Stage | None]] = []
         for stage in active:
-            for slot, target in stage.writes(settings).items():
+            if plan and plan[-1][1] is None and plan[-1][0].absorbs(stage, settings):
+                plan[-1] = (plan[-1][0], stage)
+            else:
+                plan.append((stage, None))
+        steps = []      # (name, stage, absorbed, writes, reads)
+        for stage, absorbed in plan:
+            writes, reads = dict(stage.writes(settings)), set(stage.reads(settings))
+            name = stage.name
+            if absorbed is not None:   # what it reads of the first stage's is passed inside the pass
+                reads |= set(absorbed.reads(settings)) - set(writes)
+                writes.update(absorbed.writes(settings))
+                name += "+" + absorbed.name
+            steps.append((name, stage, absorbed, writes, reads))
+        wanted: dict[str, Target] = {}
+        for _, _, _, writes, reads in steps:
+            for slot, target in writes.items():
                 if target is OVER:
                     continue
                 wanted[slot] = target
-                if slot in stage.reads(settings):
+                if slot in reads:
                     wanted[slot + BACK] = target
         self._allocate(wanted, (w, h))
         self.size = (w, h)
@@ -314,14 +331,14 @@ class Pipeline:
             outer = self._outer
         self.written = set()
         try:
-            for stage in active:
-                writes = stage.writes(settings)
-                self.in_place = {s for s in writes if s in stage.reads(settings) and s in self.written}
+            for name, stage, absorbed, writes, reads in steps:
+                self.in_place = {s for s in writes if s in reads and s in self.written}
                 self.running = frozenset(writes)
-                with self.timers.time(stage.name):
+                io.absorbed = absorbed
+                with self.timers.time(name):
                     stage.execute(io)
                 if self.strict_gl:
-                    self.check_gl(stage.name)
+                    self.check_gl(name)
                 for slot in self.in_place:   # the new contents become the slot's
                     self.textures[slot], self.textures[slot + BACK] = self.textures[slot + BACK], self.textures[slot]
                 self.in_place, self.running = set(), frozenset()
@@ -338,7 +355,7 @@ class Pipeline:
             self.ctx.blend_equation = moderngl.FUNC_ADD
             outer.use()
         self.stats = io.stats
-        return [s.name for s in active]
+        return [name for name, *_ in steps]
 
     def release(self) -> None:
         # moderngl re-binds the current framebuffer after creating one: never leave it ours.

@@ -517,7 +517,7 @@ def _primary_rays(camera: Camera, width: int, height: int) -> tuple[np.ndarray, 
 
 
 def _display(hdr: np.ndarray, settings: Settings) -> np.ndarray:
-    """Exposure, tone map and sRGB as ``glsl/display/tonemap.frag`` does, to uint8."""
+    """Exposure, tone map and sRGB as ``glsl/include/display.glsl`` does, to uint8."""
     x = np.maximum(hdr * settings.exposure, 0.0)
     if settings.tonemap == "reinhard":
         x = x / (1.0 + x)

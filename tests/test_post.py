@@ -10,6 +10,7 @@ from rawk.meshes import primitive
 from rawk.renderer import _read
 from rawk.scene import transform_matrix
 from rawk.stages.bloom import LEVELS
+from rawk.stages.resolve import ResolveStage
 
 TOP = dict(position=(0.0, 4.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov_y=60.0)
 OFF = {"bloom.strength": 0.0, "aa": "none"}
@@ -45,12 +46,34 @@ def plain_renderer(gl_ctx, w, h, settings):
     return r
 
 
+class _SeparateResolve(ResolveStage):
+    def absorbs(self, following, settings) -> bool:
+        return False
+
+
+@pytest.mark.parametrize("tonemap", ["linear", "reinhard", "aces"])
+def test_resolve_absorbing_display_equals_the_two_passes(gl_ctx, tonemap):
+    scene = hot_spot_scene()
+    scene.background = (0.3, 0.02, 4.0)
+    settings = {"tonemap": tonemap, "exposure": 0.7, **OFF}
+    with plain_renderer(gl_ctx, 48, 40, settings) as r:
+        one = r.render(scene)
+        r.pipeline.stages = [_SeparateResolve() if s.name == "resolve" else s for s in r.pipeline.stages]
+        two = r.render(scene)
+    assert one.stats["stages"][-1] == "resolve+display" and two.stats["stages"][-2:] == ["resolve", "display"]
+    assert "hdr#back" not in one.stats["targets"]
+    assert np.array_equal(one.hdr, two.hdr)
+    # The absorbed tone map sees fp32 radiance, the display pass the fp16 hdr target's.
+    diff = np.abs(one.color.astype(int) - two.color)
+    assert diff.max() <= 1 and (diff > 0).mean() < 0.05
+
+
 def test_bloom_off_and_aa_none_are_identities(gl_ctx, render):
     scene = hot_spot_scene()
     with plain_renderer(gl_ctx, 48, 40, {"tonemap": "aces"}) as r:
         plain = r.render(scene)
     frame = render(scene, 48, 40, tonemap="aces", **OFF)
-    assert frame.stats["stages"] == plain.stats["stages"] == ["geometry", "lighting", "resolve", "display"]
+    assert frame.stats["stages"] == plain.stats["stages"] == ["geometry", "lighting", "resolve+display"]
     assert not [t for t in frame.stats["targets"] if t.startswith(("bloom.", "aa.")) or t in ("post", "color#back")]
     assert np.array_equal(frame.color, plain.color)
     assert np.array_equal(frame.hdr, plain.hdr)

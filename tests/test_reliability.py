@@ -40,7 +40,7 @@ def test_a_shader_that_fails_to_build_names_file_and_line_and_leaves_the_rendere
     real = shaders.read
     with rawk.Renderer(16, 16, ctx=gl_ctx, settings=rawk.Settings(tonemap="reinhard")) as r:
         good = r.render(scene).color
-        broken = real("display/tonemap.frag").replace("o_color = vec4(", "o_color = vec5(")
+        broken = real("display/tonemap.frag").replace("o_color = display(", "o_color = vec5(")
         monkeypatch.setattr(shaders, "read", lambda n: broken if n == "display/tonemap.frag" else real(n))
         r.settings = rawk.Settings(tonemap="linear")          # a define set not compiled yet
         with pytest.raises(rawk.ContextError, match=r"glsl/display/tonemap.frag:\d+"):

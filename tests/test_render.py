@@ -173,7 +173,7 @@ def test_stats_name_every_stage_with_a_time(render):
     scene = plane_scene(ANGLED)
     scene.add_light(rawk.PointLight(position=(0, 1, 0), radius=2))
     stats = render(scene, 16, 16, aa="none", **{"bloom.strength": 0.0}).stats
-    assert stats["stages"] == ["geometry", "lighting", "resolve", "display"]
+    assert stats["stages"] == ["geometry", "lighting", "resolve+display"]
     assert set(stats["gpu_ms"]) == set(stats["stages"])
     assert all(v >= 0 for v in stats["gpu_ms"].values())
     assert stats["gpu_bytes"] > 16 * 16 * (8 * 3 + 4 + 4 + 8 + 8 + 4)

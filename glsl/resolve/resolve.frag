@@ -1,10 +1,14 @@
 // ---------------------------------------------------------------------------------------
 // Ambient + resolve (Engel 2008): radiance = A a + L_rgb a + spec s, the specular term as
-// include/specular.glsl rebuilds it from the light buffer.
+// include/specular.glsl rebuilds it from the light buffer. With DISPLAY, also the display
+// stage's tone-mapped colour (include/display.glsl), when nothing comes between them.
 // ---------------------------------------------------------------------------------------
 #include "common.glsl"
 #if HAS_LIGHT
 #include "specular.glsl"
+#endif
+#if DISPLAY
+#include "display.glsl"
 #endif
 
 uniform sampler2D s_albedo;
@@ -16,12 +20,18 @@ uniform sampler2D s_light;
 uniform vec3 u_ambient;
 uniform vec3 u_background;
 
-out vec4 o_color;
+layout(location = 0) out vec4 o_color;
+#if DISPLAY
+layout(location = 1) out vec4 o_display;
+#endif
 
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     if (!(texelFetch(s_depth, texel, 0).r > 0.0)) {
         o_color = vec4(u_background, 1.0);
+#if DISPLAY
+        o_display = display(o_color.rgb);
+#endif
         return;
     }
     vec3 albedo = texelFetch(s_albedo, texel, 0).rgb;
@@ -32,4 +42,7 @@ void main() {
     radiance += light.rgb * albedo + light_specular(light, texel) * s;
 #endif
     o_color = vec4(radiance, 1.0);
+#if DISPLAY
+    o_display = display(radiance);   // fp32: the display stage reads hdr's rounding
+#endif
 }

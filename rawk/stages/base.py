@@ -56,6 +56,12 @@ class Stage:
     def needed(self, scene: "Scene", settings: "Settings") -> bool:
         return True
 
+    def absorbs(self, following: "Stage", settings: "Settings") -> bool:
+        """Whether this stage does ``following``'s work in its own pass when ``following``
+        is the next stage to run (one full-screen pass less). The pipeline then runs the
+        two as one, named ``"this+following"``, with ``io.absorbed`` set to ``following``."""
+        return False
+
     def execute(self, io: "FrameIO") -> None:
         raise NotImplementedError
 

@@ -17,9 +17,17 @@ class DisplayStage(Stage):
         return {"color": Target("rgba8")}
 
     def execute(self, io) -> None:
-        prog = io.programs.get("fullscreen.vert", "display/tonemap.frag",
-                               defines={"TONEMAP": TONEMAPS[io.settings.tonemap]})
+        prog = io.programs.get("fullscreen.vert", "display/tonemap.frag", defines=self.defines(io.settings))
         io.bind(prog, s_hdr="post" if io.has("post") else "hdr")
-        io.uniforms(prog, u_exposure=io.settings.exposure)
+        self.uniforms(io, prog)
         io.framebuffer(["color"]).use()
         io.fullscreen(prog)
+
+    # For a stage that absorbs this one (include/display.glsl in its own shader).
+    @staticmethod
+    def defines(settings) -> dict:
+        return {"TONEMAP": TONEMAPS[settings.tonemap]}
+
+    @staticmethod
+    def uniforms(io, prog) -> None:
+        io.uniforms(prog, u_exposure=io.settings.exposure)

@@ -1,7 +1,9 @@
-"""Ambient + resolve: albedo times ambient and diffuse light, plus specular, into ``hdr``."""
+"""Ambient + resolve: albedo times ambient and diffuse light, plus specular, into ``hdr``
+(and the display stage's ``color`` too when display runs right after it)."""
 from __future__ import annotations
 
 from .base import Stage, Target
+from .display import DisplayStage
 
 
 def radiance_target(settings) -> Target:
@@ -22,11 +24,18 @@ class ResolveStage(Stage):
     def writes(self, settings):
         return {"hdr": radiance_target(settings)}
 
+    def absorbs(self, following, settings) -> bool:
+        # Right after resolve, display tone-maps exactly what resolve writes: one pass less.
+        return isinstance(following, DisplayStage)
+
     def execute(self, io) -> None:
         has_light = io.has("light")
         rgb = io.has("light.specular")
-        prog = io.programs.get("fullscreen.vert", "resolve/resolve.frag",
-                               defines={"HAS_LIGHT": has_light, "SPECULAR_RGB": rgb})
+        display = io.absorbed
+        defines = {"HAS_LIGHT": has_light, "SPECULAR_RGB": rgb, "DISPLAY": display is not None}
+        if display is not None:
+            defines.update(display.defines(io.settings))
+        prog = io.programs.get("fullscreen.vert", "resolve/resolve.frag", defines=defines)
         samplers = {"s_albedo": "gbuffer.albedo", "s_depth": "depth"}
         if has_light:
             samplers.update(s_specular="gbuffer.specular", s_light="light")
@@ -34,5 +43,7 @@ class ResolveStage(Stage):
             samplers["s_light_specular"] = "light.specular"
         io.bind(prog, **samplers)
         io.uniforms(prog, u_ambient=tuple(io.scene.ambient), u_background=tuple(io.scene.background))
-        io.framebuffer(["hdr"]).use()
+        if display is not None:
+            display.uniforms(io, prog)
+        io.framebuffer(["hdr", "color"] if display is not None else ["hdr"]).use()
         io.fullscreen(prog)
