@@ -1,7 +1,8 @@
-"""Light-pass GPU time of the RawK demo scene: GS-bounded boxes against full-screen quads,
-and the CPU time per frame spent in Python for a given light count.
+"""Light-pass GPU time of the RawK demo scene: GS-bounded boxes against full-screen quads
+and the tiled pass, and the CPU time per frame spent in Python for a given light count.
 
     python benchmarks/light_pass.py [--width 1280 --height 720 --frames 20 --lights 1000]
+                                    [--bounds gs fullscreen tiled]
 
 Prints one JSON line per configuration: median GPU ms per stage over the frames (the
 first frames are discarded as warm-up) and the median Python time of `Renderer.draw`.
@@ -28,12 +29,13 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=720)
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--lights", type=int, nargs="*", default=[400, 1000])
+    ap.add_argument("--bounds", nargs="*", default=["gs", "fullscreen", "tiled"])
     ap.add_argument("--gpu", type=int)
     args = ap.parse_args()
     commit = timing.commit()
     for n in args.lights:
         scene = demo_scene(lights=n)
-        for bounds in ("gs", "fullscreen"):
+        for bounds in args.bounds:
             with rawk.Renderer(args.width, args.height, gpu=args.gpu,
                                settings=rawk.Settings(light_bounds=bounds)) as r:
                 result = measure(r, scene, args.frames)

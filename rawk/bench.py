@@ -28,7 +28,7 @@ SWEEPS: dict[str, list[Any]] = {
     "shadow.path": ["gs", "vs", "sixpass"],
     "specular": ["luminance", "rgb"],
     "light_buffer": ["rgba8", "rgba16f", "rgba32f"],
-    "light_bounds": ["gs", "fullscreen"],
+    "light_bounds": ["gs", "fullscreen", "tiled"],
     "pipeline": ["prepass", "forward"],
     "sss.mode": ["jittered", "separable", "off"],
     "sss.samples": [7, 13, 25],

@@ -132,6 +132,7 @@ class GpuScene:
         self.white = ctx.texture((1, 1), 4, b"\xff\xff\xff\xff")
         self.light_vbo: moderngl.Buffer | None = None
         self.light_count = 0
+        self.light_data = np.zeros((0, LIGHT_FLOATS), np.float32)
         self._light_key: tuple | None = None
         self._light_vaos: dict[int, moderngl.VertexArray] = {}
         self.items: list[DrawItem] = []
@@ -197,6 +198,7 @@ class GpuScene:
         self._light_key = key
         # Shadowed lights are drawn by the shadow path, batch by batch with their cube maps.
         data = pack_lights([l for l in lights if not l.shadows])
+        self.light_data = data     # the tiled light pass bins them on the CPU
         self.light_count = len(data)
         if not len(data):          # no light: nothing held
             self._release_light_vbo()

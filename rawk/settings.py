@@ -95,7 +95,12 @@ class LightingSettings(_Group):
     light_bounds: str = option(
         "How a light is rasterised: `gs` is the screen box of its ellipsoid built in a geometry "
         "shader (full screen when the camera is inside); `fullscreen` shades every pixel for "
-        "every light (the unbounded comparison).", presets="gs", choices=("gs", "fullscreen"))
+        "every light (the unbounded comparison); `tiled` bins the same boxes into "
+        "`light_tile`-pixel tiles on the CPU and shades each pixel once, looping over its "
+        "tile's lights (no per-light blending; shadowed lights keep `gs` boxes).",
+        presets="gs", choices=("gs", "fullscreen", "tiled"))
+    light_tile: int = option("Tile size in pixels of `light_bounds=tiled`.", presets=16,
+                             lo=4, hi=256, type=int)
     transparency: str = option(
         "Blended (`kind: transparent`) objects, lit forward by the exact model: `sorted` draws "
         "them back to front by distance to the camera; `wboit` is weighted blended "

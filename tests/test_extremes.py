@@ -83,7 +83,7 @@ def test_light_inside_a_mesh_and_camera_inside_a_light(render):
                    transform=transform_matrix((0, 0.5, 0)))
     scene.add_light(rawk.PointLight(position=(0, 0.5, 0), radius=2.0, intensity=3.0))     # in the box
     scene.add_light(rawk.PointLight(position=(0, 1.0, 3.0), radius=5.0, intensity=0.5))   # around the eye
-    for bounds in ("gs", "fullscreen"):
+    for bounds in ("gs", "fullscreen", "tiled"):
         frame = finite(render(scene, 48, 36, light_bounds=bounds, **EXACT))
         close_to_reference(frame, scene, 3e-3, 48, 36, frac=0.995)   # silhouette pixels
 
@@ -229,8 +229,10 @@ def test_a_far_wall_just_inside_a_lights_reach_with_a_tiny_near_plane(render):
     scene.add_light(rawk.PointLight(position=(0.0, 0.0, -99.05), radius=1.0, intensity=50.0))
     gs = finite(render(scene, 32, 32, light_bounds="gs", **EXACT))
     full = finite(render(scene, 32, 32, light_bounds="fullscreen", **EXACT))
+    tiled = finite(render(scene, 32, 32, light_bounds="tiled", **EXACT))
     assert full.hdr.max() > 0.2 and (full.hdr.max(axis=-1) > 0).sum() > 200
     np.testing.assert_allclose(gs.hdr, full.hdr, rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(tiled.hdr, full.hdr, rtol=1e-4, atol=1e-7)
 
 
 def test_one_pixel_viewport(render):

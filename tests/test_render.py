@@ -8,6 +8,8 @@ from conftest import attenuation, light_sums, lum, pixel_rays, plane_hits
 import rawk
 from rawk.meshes import primitive
 from rawk.scene import euler_matrix, transform_matrix
+from rawk.stages import lighting
+from rawk.stages.tiled import tile_masks
 
 TOP = dict(position=(0.0, 4.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov_y=60.0)
 ANGLED = dict(position=(0.0, 3.0, 5.0), target=(0.0, 0.0, 0.0), up=(0.0, 1.0, 0.0), fov_y=50.0)
@@ -114,7 +116,7 @@ def random_lights(n, seed, radius=(0.5, 2.0), spread=3.0):
     return lights
 
 
-def test_gs_bounds_equal_fullscreen(render):
+def bounded_scene():
     scene = plane_scene(ANGLED, specular=0.5, power=32)
     scene.add_mesh(primitive("sphere", radius=0.6), material=rawk.Material(albedo=(0.7, 0.7, 0.7)),
                    transform=np.array([[1, 0, 0, 0], [0, 1, 0, 0.6], [0, 0, 1, 0], [0, 0, 0, 1.0]]))
@@ -122,14 +124,47 @@ def test_gs_bounds_equal_fullscreen(render):
         scene.add_light(light)
     # A light around the camera: its bounds must fall back to the whole screen.
     scene.add_light(rawk.PointLight(position=(0.0, 3.0, 5.0), radius=6.0, intensity=0.3))
+    return scene
+
+
+def test_gs_bounds_equal_fullscreen(render):
+    scene = bounded_scene()
     gs = render(scene, 64, 48, light_bounds="gs", light_buffer="rgba32f")
     full = render(scene, 64, 48, light_bounds="fullscreen", light_buffer="rgba32f")
     assert gs.hdr.max() > 0.1
     assert np.abs(gs.hdr - full.hdr).max() < 1e-3
 
 
-@pytest.mark.parametrize("n", [1000, 10000])
-def test_many_lights_match_the_closed_form(render, n):
+@pytest.mark.parametrize("specular", ["luminance", "rgb"])
+@pytest.mark.parametrize("tile,block", [(16, None), (5, 32), (64, None)])
+def test_tiled_light_pass_equals_the_per_light_boxes(render, monkeypatch, specular, tile, block):
+    """Tiles of 5 px leave partial tiles at the edges; a 32-light block makes the 61 lights
+    three passes that blend; one light is shadowed (drawn by its box after the tiled pass)."""
+    if block is not None:
+        monkeypatch.setattr(lighting, "block_lights", lambda ctx: block)
+    scene = bounded_scene()
+    scene.add_light(rawk.PointLight(position=(0.5, 1.5, 0.2), radius=3.0, intensity=0.5, shadows=True))
+    keys = dict(light_buffer="rgba32f", specular=specular)
+    gs = render(scene, 64, 48, light_bounds="gs", **keys)
+    tiled = render(scene, 64, 48, light_bounds="tiled", light_tile=tile, **keys)
+    assert tiled.stats["light_tile_pairs"] > 0 and "light_tile_pairs" not in gs.stats
+    assert gs.hdr.max() > 0.1
+    np.testing.assert_allclose(tiled.hdr, gs.hdr, rtol=1e-4, atol=1e-6)
+
+
+def test_tile_masks_list_exactly_the_tiles_a_box_touches():
+    boxes = np.array([[0, 0, 0, 0], [3, 2, 20, 9], [0, 0, 39, 29], [5, 5, 6, 6]])
+    visible = np.array([True, True, True, False])
+    masks = tile_masks(boxes, visible, (40, 30), 8)
+    assert masks.shape == (2, 4, 5)           # one word of bits, one of nonzero-word ranges
+    bits = masks[0]
+    assert bits[0, 0] == 0b111 and bits[0, 3] == 0b100 and bits[3, 4] == 0b100
+    assert bits[1, 2] == 0b110 and bits[1, 3] == 0b100 and not (bits & 0b1000).any()
+    np.testing.assert_array_equal(masks[1], np.full((4, 5), 1 << 16))   # words [0, 1) everywhere
+
+
+@pytest.mark.parametrize("n,bounds", [(1000, "gs"), (10000, "gs"), (10000, "tiled")])
+def test_many_lights_match_the_closed_form(render, n, bounds):
     lights = random_lights(n, seed=n, radius=(0.2, 0.8))
     scale = 300.0 / n     # keep the sum in a comfortable range for every n
     for light in lights:
@@ -137,7 +172,7 @@ def test_many_lights_match_the_closed_form(render, n):
     scene = plane_scene(TOP, albedo=(1, 1, 1))
     for light in lights:
         scene.add_light(light)
-    frame = render(scene, 32, 32, light_buffer="rgba32f")
+    frame = render(scene, 32, 32, light_buffer="rgba32f", light_bounds=bounds)
     assert frame.stats["lights"] == n
     exact = exact_plane(TOP, 32, 32, lights, (1, 1, 1))[0]
     assert np.isfinite(frame.hdr).all()

@@ -7,11 +7,23 @@ import numpy as np
 
 from ..errors import SettingsError
 from .base import Stage, Target
+from .tiled import VEC4S, TiledLights, block_lights
 
 
 class LightingStage(Stage):
-    """Unshadowed lights in one draw; shadowed lights in one draw per shadow batch."""
+    """Unshadowed lights in one draw (or one tiled pass); shadowed lights in one draw per
+    shadow batch."""
     name = "lighting"
+
+    def __init__(self) -> None:
+        self._tiled = TiledLights()
+
+    @property
+    def nbytes(self) -> int:
+        return self._tiled.nbytes
+
+    def release(self) -> None:
+        self._tiled.release()
 
     def reads(self, settings):
         # "zbuffer" is the depth attachment (tested, not written; see light.geom).
@@ -33,8 +45,12 @@ class LightingStage(Stage):
         fbo.use()
         depth_mask = fbo.depth_mask
         fbo.depth_mask = False
-        fbo.clear(0.0, 0.0, 0.0, 0.0)
-        if io.gpu.light_count:
+        if io.gpu.light_count and s.light_bounds == "tiled":
+            self._tiled_pass(io)                # writes every pixel: no clear
+        else:
+            self._tiled.release()
+            fbo.clear(0.0, 0.0, 0.0, 0.0)
+        if io.gpu.light_count and s.light_bounds != "tiled":
             prog = self._program(io, shadows=False)
             self._begin(io, prog, fbo)
             io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
@@ -54,6 +70,33 @@ class LightingStage(Stage):
         fbo.depth_mask = depth_mask
         ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
 
+    def _tiled_pass(self, io) -> None:
+        s, view, ctx = io.settings, io.view, io.ctx
+        per_block = block_lights(ctx)
+        tiles, words, pairs = self._tiled.upload(io, io.gpu.light_data, s.light_tile, per_block)
+        prog = io.programs.get("fullscreen.vert", "lighting/tiled.frag",
+                               defines={"SPECULAR_RGB": s.specular == "rgb", "BLOCK_LIGHTS": per_block,
+                                        "COUNT_PIXELS": self.count_pixels})
+        ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
+        io.bind(prog, s_normal="gbuffer.normal", s_depth="depth")
+        self._tiled.masks.use(2)                # units 0 and 1 are the G-buffer's
+        io.uniforms(prog, s_masks=2, u_tiles=tiles, u_tile=s.light_tile, u_range_word=words,
+                    u_viewport=(view.width, view.height), u_ray=view.ray)
+        if "Lights" in prog:
+            prog["Lights"].binding = 0
+        block_words = per_block // 32
+        for first in range(0, words, block_words):   # one pass per block of lights
+            self._tiled.lights.bind_to_uniform_block(0, offset=first * 32 * VEC4S * 16,
+                                                     size=per_block * VEC4S * 16)
+            io.uniforms(prog, u_first_word=first, u_words=min(block_words, words - first))
+            io.fullscreen(prog)
+            if first == 0:                      # later blocks add onto the first
+                ctx.enable(moderngl.BLEND)
+                ctx.blend_equation = moderngl.FUNC_ADD
+                ctx.blend_func = moderngl.ONE, moderngl.ONE
+        ctx.disable(moderngl.BLEND)
+        io.stats["light_tile_pairs"] = pairs
+
     # Set by light_fragments(): each box's fragments add 1 to light.r instead of shading.
     count_pixels = False
 
@@ -71,7 +114,7 @@ class LightingStage(Stage):
                     u_pixel=(2.0 / view.width, 2.0 / view.height),
                     u_viewport=(view.width, view.height), u_ray=view.ray)
         io.bind(prog, s_normal="gbuffer.normal", s_depth="depth")
-        if io.settings.light_bounds == "gs":
+        if io.settings.light_bounds != "fullscreen":   # tiled: the shadowed lights' boxes
             ctx.enable(moderngl.DEPTH_TEST)
             ctx.depth_func = ">="
         else:
