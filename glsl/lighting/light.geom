@@ -37,10 +37,39 @@ float far_depth(float cz, float rz) {
     return min(clip.z / clip.w + 8.0 / 16777216.0, 1.0);
 }
 
-void emit_box(vec2 lo, vec2 hi, float depth) {
+// One emit path, in main.
+void main() {
+    vec3 c = v_center[0];
+    mat3 a = v_axes[0];
+    vec2 lo = vec2(-1.0), hi = vec2(1.0);                 // the whole viewport unless bounded
+#if BOUNDS_FULLSCREEN
+    float depth = 0.0;                                    // no depth test: every pixel
+#else
+    // Half extent of the ellipsoid along view z: |row z of A|.
+    float rz = length(vec3(a[0].z, a[1].z, a[2].z));
+    if (c.z - rz > -u_near) return;                       // wholly behind the near plane
+    float depth = far_depth(c.z, rz);
+    vec3 eye = v_to_unit[0] * (-c);
+    if (dot(eye, eye) > 1.0 && c.z + rz <= -u_near) {     // eye outside, in front of near: exact box
+        mat4 h = mat4(vec4(a[0], 0.0), vec4(a[1], 0.0), vec4(a[2], 0.0), vec4(c, 1.0));
+        mat4 dual = h * mat4(1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, -1) * transpose(h);
+        mat4 d = u_proj * dual * transpose(u_proj);
+        // d is symmetric, so d[i][j] reads the same in GLSL's column-major order.
+        float d33 = d[3][3];
+        vec2 d03 = vec2(d[0][3], d[1][3]);
+        vec2 disc = d03 * d03 - vec2(d[0][0], d[1][1]) * d33;
+        if (all(greaterThanEqual(disc, vec2(0.0)))) {     // < 0 only by rounding: keep the screen
+            vec2 r0 = (d03 - sqrt(disc)) / d33;
+            vec2 r1 = (d03 + sqrt(disc)) / d33;
+            lo = max(min(r0, r1) - u_pixel, vec2(-1.0));
+            hi = min(max(r0, r1) + u_pixel, vec2(1.0));
+            if (any(greaterThanEqual(lo, hi))) return;    // off screen
+        }
+    }
+#endif
     vec2 corners[4] = vec2[](lo, vec2(hi.x, lo.y), vec2(lo.x, hi.y), hi);
     for (int i = 0; i < 4; ++i) {
-        g_center = v_center[0];
+        g_center = c;
         g_to_unit = v_to_unit[0];
         g_color = v_color[0];
 #if SHADOWS
@@ -50,39 +79,4 @@ void emit_box(vec2 lo, vec2 hi, float depth) {
         EmitVertex();
     }
     EndPrimitive();
-}
-
-void main() {
-    vec3 c = v_center[0];
-    mat3 a = v_axes[0];
-#if BOUNDS_FULLSCREEN
-    emit_box(vec2(-1.0), vec2(1.0), 0.0);                 // no depth test: every pixel
-#else
-    // Half extent of the ellipsoid along view z: |row z of A|.
-    float rz = length(vec3(a[0].z, a[1].z, a[2].z));
-    if (c.z - rz > -u_near) return;                       // wholly behind the near plane
-    float depth = far_depth(c.z, rz);
-    vec3 eye = v_to_unit[0] * (-c);
-    if (dot(eye, eye) <= 1.0 || c.z + rz > -u_near) {     // eye inside, or crossing near
-        emit_box(vec2(-1.0), vec2(1.0), depth);
-        return;
-    }
-    mat4 h = mat4(vec4(a[0], 0.0), vec4(a[1], 0.0), vec4(a[2], 0.0), vec4(c, 1.0));
-    mat4 dual = h * mat4(1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, -1) * transpose(h);
-    mat4 d = u_proj * dual * transpose(u_proj);
-    // d is symmetric, so d[i][j] reads the same in GLSL's column-major order.
-    float d33 = d[3][3];
-    vec2 d03 = vec2(d[0][3], d[1][3]);
-    vec2 disc = d03 * d03 - vec2(d[0][0], d[1][1]) * d33;
-    if (any(lessThan(disc, vec2(0.0)))) {                 // only by rounding: be safe
-        emit_box(vec2(-1.0), vec2(1.0), depth);
-        return;
-    }
-    vec2 r0 = (d03 - sqrt(disc)) / d33;
-    vec2 r1 = (d03 + sqrt(disc)) / d33;
-    vec2 lo = max(min(r0, r1) - u_pixel, vec2(-1.0));
-    vec2 hi = min(max(r0, r1) + u_pixel, vec2(1.0));
-    if (any(greaterThanEqual(lo, hi))) return;            // off screen
-    emit_box(lo, hi, depth);
-#endif
 }
