@@ -6,9 +6,15 @@ from .base import Stage, Target
 from .display import DisplayStage
 
 
+# ``hdr`` is fp32 whatever the light buffer: frame.hdr reads it back as float32, and an
+# fp16 target's conversion cost more than the rest of a 1080p readback (NVIDIA H100: 13 ms
+# for numpy's fp16 -> fp32, against 1.6 ms to read; BENCHMARKS.md).
+HDR = Target("rgba32f")
+
+
 def radiance_target(settings) -> Target:
-    """Format of radiance targets (``hdr`` and what the skin and bloom stages derive from
-    it): the light buffer's precision, fp32 when the user asked for fp32."""
+    """Format of the radiance targets the skin and bloom stages derive from ``hdr``: the
+    light buffer's precision, fp32 when the user asked for fp32."""
     return Target("rgba32f" if settings.light_buffer == "rgba32f" else "rgba16f")
 
 
@@ -22,7 +28,7 @@ class ResolveStage(Stage):
         return settings.pipeline == "prepass"
 
     def writes(self, settings):
-        return {"hdr": radiance_target(settings)}
+        return {"hdr": HDR}
 
     def absorbs(self, following, settings) -> bool:
         # Right after resolve, display tone-maps exactly what resolve writes: one pass less.

@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import ContextError
 from .base import OVER, Stage, Target
 from .geometry import MATERIAL_ID
-from .resolve import radiance_target
+from .resolve import HDR
 
 TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map, colour + layer
 PER_ROW = 204  # lights a texture row holds: 1020 texels, under GL 3.3's minimum size of 1024
@@ -178,7 +178,7 @@ class ForwardStage(TransparentStage):
         return ()
 
     def writes(self, settings):
-        return {"hdr": radiance_target(settings), "depth": Target("r32f"), "zbuffer": Target("depth24s8")}
+        return {"hdr": HDR, "depth": Target("r32f"), "zbuffer": Target("depth24s8")}
 
     def execute(self, io) -> None:
         ctx = io.ctx
