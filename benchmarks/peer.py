@@ -518,8 +518,9 @@ def main(argv=None) -> int:
     geo = build_geometry()
     items, palette = layout(args.seed)
     tris = triangle_count(geo, items)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=Path(__file__).resolve().parent).stdout.strip()
+    commit = os.environ.get("RAWK_COMMIT") or subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+        cwd=Path(__file__).resolve().parent).stdout.strip()
     records: list[dict] = []
     common = {"triangles": tris, "objects": len(items) - 1, "frames": args.frames, "warmup": args.warmup,
               "seed": args.seed, "commit": commit}

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Every benchmark of BENCHMARKS.md in one go; results as JSON lines under DIR.
 #   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass trade batch target floor cpu cross peer demo)
+# RAWK_COMMIT names the commit measured where .git is not the tree's own.
 # RAWK_STEP_TIMEOUT (seconds, default 900) bounds each step, so one slow step cannot
 # cost the others their results.
 set -uo pipefail
@@ -17,7 +18,8 @@ import json, datetime, subprocess, rawk
 with rawk.Renderer(1, 1) as r:
     info = {k: r.ctx.info[k] for k in ("GL_VENDOR", "GL_RENDERER", "GL_VERSION")}
 info["date"] = datetime.date.today().isoformat()
-info["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+info["commit"] = __import__("os").environ.get("RAWK_COMMIT") or subprocess.run(
+    ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
 smi = subprocess.run(["nvidia-smi", "--query-gpu=name,driver_version", "--format=csv,noheader"],
                      capture_output=True, text=True) if __import__("shutil").which("nvidia-smi") else None
 if smi is not None and smi.returncode == 0:

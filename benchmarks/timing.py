@@ -1,6 +1,7 @@
 """What the benchmark scripts share: the commit they measure and the timed-frame loop."""
 from __future__ import annotations
 
+import os
 import statistics
 import subprocess
 import time
@@ -10,8 +11,10 @@ import rawk
 
 
 def commit() -> str:
-    """The short hash of the checked-out commit ('' outside a git checkout)."""
-    return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
+    """The short hash of the checked-out commit ('' outside a git checkout); ``RAWK_COMMIT``
+    overrides it for a copy of a working tree whose .git is not its own."""
+    return os.environ.get("RAWK_COMMIT") or subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
 
 
 @dataclass
