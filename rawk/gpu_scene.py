@@ -75,6 +75,7 @@ class Opaque:
     models: np.ndarray       # (N, 4, 4) float64
     materials: np.ndarray    # (N, 2, 4) float32: albedo rgb + mirrored (0/1), specular rgb + power
     spheres: np.ndarray      # (N, 4) world bounding spheres
+    inverse3: np.ndarray     # (N, 3, 3) inverses of the models' 3x3 (normal matrices, with the view's rotation)
 
     @classmethod
     def build(cls, items: list[DrawItem], kind_order: dict[str, int]) -> "Opaque":
@@ -99,7 +100,8 @@ class Opaque:
         for i, it in enumerate(items):
             materials[i, 0] = (*it.albedo, flip[i])
             materials[i, 1] = (*it.specular, it.power)
-        return cls(items, batches, models, materials, np.array([it.sphere for it in items]).reshape(n, 4))
+        return cls(items, batches, models, materials, np.array([it.sphere for it in items]).reshape(n, 4),
+                   np.linalg.inv(models[:, :3, :3]))
 
 
 def bounding_sphere(geometry, model: np.ndarray) -> np.ndarray:

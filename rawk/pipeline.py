@@ -15,7 +15,7 @@ from .gpu_scene import GpuScene
 from .scene import Camera, Scene
 from .settings import Settings
 from .shaders import ProgramCache
-from .stages.base import FORMATS, OVER, Stage, Target
+from .stages.base import FORMATS, FRONT_FACE, OVER, Stage, Target
 
 
 BACK = "#back"   # suffix of the second texture of a slot that a stage updates in place
@@ -73,7 +73,7 @@ class GpuTimers:
 
 @dataclass
 class View:
-    """The camera of this frame, as the stages use it."""
+    """The camera of this frame, as the stages use it (``proj`` with FLIP_Y applied)."""
     camera: Camera
     view: np.ndarray      # 4x4 float64 world -> view
     proj: np.ndarray      # 4x4 float64 view -> clip
@@ -82,7 +82,7 @@ class View:
 
     @property
     def ray(self) -> tuple[float, float]:
-        """NDC -> view-space slope per unit depth (symmetric frustum)."""
+        """NDC -> view-space slope per unit depth (symmetric frustum; y < 0: FLIP_Y)."""
         return (1.0 / self.proj[0, 0], 1.0 / self.proj[1, 1])
 
 
@@ -330,6 +330,7 @@ class Pipeline:
         if not isinstance(outer, moderngl.Framebuffer) or outer in self._fbos.values():   # the caller's, never ours
             outer = self._outer
         self.written = set()
+        self.ctx.front_face = FRONT_FACE
         try:
             for name, stage, absorbed, writes, reads in steps:
                 self.in_place = {s for s in writes if s in reads and s in self.written}

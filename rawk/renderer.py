@@ -15,6 +15,7 @@ from .pipeline import Pipeline, View
 from .scene import Camera, Scene, last_stamp
 from .settings import Settings
 from .stages import default_stages
+from .stages.base import FLIP_Y
 
 
 @dataclass
@@ -54,28 +55,30 @@ class _Layout:
     def nbytes(self) -> int:
         return self.height * self.width * self.channels * np.dtype(self.dtype).itemsize
 
-    def read(self, fbo: moderngl.Framebuffer, into: moderngl.Buffer | None = None) -> bytes | None:
-        box = (0, 0, self.width, self.height)
-        if into is not None:
-            fbo.read_into(into, box, components=self.channels, dtype=self.gl_dtype, alignment=1)
-            return None
-        return fbo.read(box, components=self.channels, dtype=self.gl_dtype, alignment=1)
+    def empty(self) -> np.ndarray:
+        return np.empty((self.height, self.width, self.channels), self.dtype)
 
-    def image(self, data: bytes) -> np.ndarray:
-        """The bytes as an H x W x channels array, flipped so row 0 is the top (one copy,
-        converted to float32 on the way where the target is fp16)."""
-        img = np.frombuffer(data, dtype=self.dtype).reshape(self.height, self.width, self.channels)[::-1]
-        return img.astype(np.float32 if self.dtype == np.float16 else self.dtype)
+    def read(self, fbo: moderngl.Framebuffer, into) -> None:
+        """Queue (into a pixel buffer) or do (into an array) the read of ``fbo``'s first
+        attachment. Rows come top-down: the camera's projection flips y (base.FLIP_Y)."""
+        fbo.read_into(into, (0, 0, self.width, self.height), components=self.channels,
+                      dtype=self.gl_dtype, alignment=1)
+
+    def image(self, raw: np.ndarray) -> np.ndarray:
+        """``raw`` as the frame holds it: float32 where the target is fp16."""
+        return raw.astype(np.float32) if raw.dtype == np.float16 else raw
 
 
 def _read(pipeline: Pipeline, tex: moderngl.Texture, channels: int) -> np.ndarray:
-    """A target as an H x W x channels array, flipped so row 0 is the top."""
+    """A target as an H x W x channels array, row 0 at the top."""
     layout = _Layout.of(tex, channels)
-    return layout.image(layout.read(pipeline.framebuffer((tex,), None)))
+    out = layout.empty()
+    layout.read(pipeline.framebuffer((tex,), None), out)
+    return layout.image(out)
 
 
 def _frame(color: np.ndarray, hdr: np.ndarray, depth: np.ndarray, stats: dict[str, Any]) -> Frame:
-    depth = depth[:, :, 0]                   # its own array (image() copied): edited in place
+    depth = depth[:, :, 0]                   # its own array (read into it): edited in place
     depth[~(depth > 0)] = np.inf
     return Frame(color, hdr.astype(np.float32, copy=False), depth, stats)
 
@@ -141,7 +144,7 @@ class Renderer:
 
     def view(self, scene: Scene, camera: Camera | None = None) -> View:
         camera = camera or scene.camera or self._framed_camera(scene)
-        return View(camera, camera.view_matrix(), camera.projection_matrix(self.width / self.height),
+        return View(camera, camera.view_matrix(), FLIP_Y @ camera.projection_matrix(self.width / self.height),
                     self.width, self.height)
 
     def draw(self, scene: Scene, camera: Camera | None = None) -> dict[str, Any]:
@@ -185,7 +188,7 @@ class Renderer:
             else:
                 self._spare.remove(buf)
             # into a GL_PIXEL_PACK_BUFFER: queued, not waited for
-            layout.read(self.pipeline.framebuffer((tex,), None), into=buf)
+            layout.read(self.pipeline.framebuffer((tex,), None), buf)
             reads.append((buf, layout))
         self._in_flight.append((stats, reads))
 
@@ -194,7 +197,11 @@ class Renderer:
         if not self._in_flight:
             raise ContextError("Renderer.result: no submitted frame is waiting")
         stats, reads = self._in_flight.popleft()
-        arrays = [layout.image(buf.read()) for buf, layout in reads]
+        arrays = []
+        for buf, layout in reads:
+            out = layout.empty()
+            buf.read_into(out)
+            arrays.append(layout.image(out))
         # Newest first, and only as many as two frames in flight use: a size change does
         # not leave the old size's buffers behind.
         self._spare[:0] = [buf for buf, _ in reads]

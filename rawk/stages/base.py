@@ -10,6 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, ClassVar, Mapping
 
+import numpy as np
+
 if TYPE_CHECKING:
     from ..pipeline import FrameIO
     from ..scene import Scene
@@ -35,6 +37,14 @@ class Target:
     @property
     def is_depth(self) -> bool:
         return self.format.startswith("depth")
+
+
+# The camera's projection flips y, so GL's first row (gl_FragCoord.y = 0) is the image's top
+# row and every target reads back top-down with no flip. Its winding flips with it: the
+# frame's front faces are clockwise (stages that draw with another projection, the shadow
+# maps, set their own and put this back).
+FLIP_Y = np.diag([1.0, -1.0, 1.0, 1.0])
+FRONT_FACE = "cw"
 
 
 # A stage that draws over an existing slot (blending onto it) declares it with OVER: the

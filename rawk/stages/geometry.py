@@ -80,7 +80,9 @@ class GeometryStage(Stage):
         data = self._staging
         mv = io.view.view @ opaque.models
         data[:, 0:4, :] = mv.transpose(0, 2, 1)                  # columns
-        data[:, 4:7, :3] = np.linalg.inv(mv[:, :3, :3])          # inverse's rows = columns of the normal matrix
+        # The normal matrix is inv(V M)^T; its columns are the rows of inv(M) V^T (the view
+        # is a rotation: inv(V) = V^T), and inv(M) is computed once with the items.
+        data[:, 4:7, :3] = opaque.inverse3 @ io.view.view[:3, :3].T
         # Room for at least MIN_INSTANCES, grown by doubling, given back when the parts
         # fall under a quarter of it.
         held = self._buffer.size if self._buffer is not None else 0

@@ -139,4 +139,4 @@ def light_fragments(renderer, scene) -> np.ndarray:
         stage.count_pixels = False
     tex = renderer.pipeline.textures["light"]
     light = np.frombuffer(tex.read(), np.float32).reshape(tex.height, tex.width, 4)
-    return light[::-1, :, 0].copy()
+    return light[:, :, 0].copy()        # rows top-down (base.FLIP_Y)

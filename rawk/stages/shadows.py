@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import ContextError, SettingsError
 from ..gpu_scene import LIGHT_ATTRS, pack_lights
-from .base import Stage
+from .base import FRONT_FACE, Stage
 from .geometry import MATERIAL_ID
 
 PATHS = ("gs", "vs", "sixpass")
@@ -212,7 +212,7 @@ class ShadowStage(Stage):
                 io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
         ctx.blend_equation = moderngl.FUNC_ADD
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
-        ctx.front_face = "ccw"
+        ctx.front_face = FRONT_FACE          # the camera's again (base.FLIP_Y)
 
     def execute(self, io) -> None:
         s = io.settings.shadow
