@@ -113,6 +113,7 @@ class Renderer:
         # Per-frame results kept while their inputs are unchanged (effective_settings, view).
         self._layered: tuple | None = None
         self._framed: tuple | None = None
+        self._view: tuple | None = None            # (camera, its version, width, height, View)
         self.resize(width, height)
 
     def resize(self, width: int, height: int) -> None:
@@ -144,8 +145,13 @@ class Renderer:
 
     def view(self, scene: Scene, camera: Camera | None = None) -> View:
         camera = camera or scene.camera or self._framed_camera(scene)
-        return View(camera, camera.view_matrix(), FLIP_Y @ camera.projection_matrix(self.width / self.height),
-                    self.width, self.height)
+        key = (camera, camera.version, self.width, self.height)
+        cached = self._view
+        if cached is None or cached[0] is not camera or cached[1:] != key[1:]:   # built once per change
+            view = View(camera, camera.view_matrix(), FLIP_Y @ camera.projection_matrix(self.width / self.height),
+                        self.width, self.height)
+            cached = self._view = (*key, view)
+        return cached[4]
 
     def draw(self, scene: Scene, camera: Camera | None = None) -> dict[str, Any]:
         """Render into the pipeline's targets without reading back (the viewer's path).
