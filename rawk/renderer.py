@@ -147,7 +147,7 @@ class Renderer:
         camera = camera or scene.camera or self._framed_camera(scene)
         key = (camera, camera.version, self.width, self.height)
         cached = self._view
-        if cached is None or cached[0] is not camera or cached[1:] != key[1:]:   # built once per change
+        if cached is None or cached[0] is not camera or cached[1:4] != key[1:]:   # built once per change
             view = View(camera, camera.view_matrix(), FLIP_Y @ camera.projection_matrix(self.width / self.height),
                         self.width, self.height)
             cached = self._view = (*key, view)

@@ -180,6 +180,20 @@ def test_many_lights_match_the_closed_form(render, n, bounds):
     assert np.abs(frame.hdr - exact).max() < 1e-3 * max(1.0, exact.max())
 
 
+def test_a_camera_moved_in_place_moves_the_next_frame(gl_ctx):
+    """The renderer keeps the frame's view while the camera is unchanged; setting a field
+    of the same Camera object must rebuild it."""
+    scene = plane_scene(ANGLED, size=6.0)
+    with rawk.Renderer(24, 16, ctx=gl_ctx) as r:
+        first = r.render(scene).depth
+        scene.camera.position = (0.0, 3.0, 4.0)
+        moved = r.render(scene).depth
+    with rawk.Renderer(24, 16, ctx=gl_ctx) as fresh:
+        expected = fresh.render(scene).depth
+    assert not np.array_equal(first, moved)
+    np.testing.assert_array_equal(moved, expected)
+
+
 def test_linear_depth(render):
     scene = plane_scene(ANGLED, size=6.0)
     frame = render(scene, 40, 30)
