@@ -32,7 +32,7 @@ def block_lights(ctx) -> int:
 def light_boxes(data: np.ndarray, view_matrix: np.ndarray, proj: np.ndarray, near: float,
                 size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per light of ``data`` (gpu_scene.pack_lights rows, world space): its pixel box
-    ``(x0, y0, x1, y1)`` (inclusive, GL rows: 0 at the bottom), whether it is on screen, and
+    ``(x0, y0, x1, y1)`` (inclusive, in gl_FragCoord pixels of ``proj``), whether it is on screen, and
     its view-space centre and unit-sphere map. The box is the ellipsoid's exact screen box
     (its dual quadric's tangent planes), one pixel wider against rounding; the whole viewport
     when the eye is inside the ellipsoid or it crosses the near plane (as light.geom)."""
