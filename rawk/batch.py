@@ -39,7 +39,7 @@ from tqdm import tqdm
 
 from .errors import ContextError, RawkError, SceneError, SettingsError
 from .outputs import write_all
-from .renderer import Frame, Renderer
+from .renderer import OUTPUTS as FRAME_OUTPUTS, Frame, Renderer
 from .scene import Camera, FieldError, Scene, _JsonObject
 from .settings import Settings, validate_overrides
 
@@ -312,7 +312,9 @@ class _Session:
             r = self.renderer
             r.settings = self.settings[key]
             r.resize(job.width, job.height)
-            r.submit(scene, _camera(scene, job.camera, job.width, job.height))
+            # Into files, only the job's outputs are read back; in memory, the whole frame.
+            wanted = [OUTPUTS[k][0] for k in job.outputs] if self.out_dir is not None else FRAME_OUTPUTS
+            r.submit(scene, _camera(scene, job.camera, job.width, job.height), outputs=wanted)
         except RawkError as e:
             raise _located(e, job.where) from None
         self.pending.append((job, t0))

@@ -146,7 +146,8 @@ def _render(args) -> int:
         frame = render_reference(scene, args.width, args.height, settings=settings)
     else:
         with Renderer(args.width, args.height, settings=settings, gpu=args.gpu, strict_gl=args.strict_gl) as r:
-            frame = r.render(scene)
+            # Only what is written is read back.
+            frame = r.render(scene, outputs=["color"] + ["hdr"] * bool(args.hdr) + ["depth"] * bool(args.depth))
     outputs = {Path(args.output): frame.color}
     if args.hdr:
         outputs[Path(args.hdr)] = frame.hdr

@@ -20,10 +20,11 @@ from .stages.base import FLIP_Y
 
 @dataclass
 class Frame:
-    """One rendered frame. Arrays are H x W (x C), row 0 at the top."""
-    color: np.ndarray   # uint8 RGB, display-ready
-    hdr: np.ndarray     # float32 linear radiance before post effects
-    depth: np.ndarray   # float32 linear view depth, inf where nothing was hit
+    """One rendered frame. Arrays are H x W (x C), row 0 at the top; an output the render
+    was not asked for (``outputs=``) is None."""
+    color: np.ndarray | None   # uint8 RGB, display-ready
+    hdr: np.ndarray | None     # float32 linear radiance before post effects
+    depth: np.ndarray | None   # float32 linear view depth, inf where nothing was hit
     stats: dict[str, Any] = field(default_factory=dict)
 
 
@@ -32,6 +33,18 @@ _NUMPY = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}
 
 # The targets a Frame holds, with the channels kept of each.
 _OUTPUTS = (("color", 3), ("hdr", 3), ("depth", 1))
+OUTPUTS = tuple(name for name, _ in _OUTPUTS)
+
+
+def _wanted(outputs) -> list[tuple[str, int]]:
+    """The (target, channels) of ``outputs``, a collection of Frame array names."""
+    if isinstance(outputs, str):
+        outputs = (outputs,)
+    unknown = sorted(set(outputs) - set(OUTPUTS))
+    if unknown:
+        raise SettingsError(f"outputs: unknown {', '.join(map(repr, unknown))}; expected some of "
+                            f"{', '.join(OUTPUTS)}")
+    return [(name, c) for name, c in _OUTPUTS if name in outputs]
 
 
 @dataclass(frozen=True)
@@ -77,10 +90,13 @@ def _read(pipeline: Pipeline, tex: moderngl.Texture, channels: int) -> np.ndarra
     return layout.image(out)
 
 
-def _frame(color: np.ndarray, hdr: np.ndarray, depth: np.ndarray, stats: dict[str, Any]) -> Frame:
-    depth = depth[:, :, 0]                   # its own array (read into it): edited in place
-    depth[~(depth > 0)] = np.inf
-    return Frame(color, hdr.astype(np.float32, copy=False), depth, stats)
+def _frame(arrays: dict[str, np.ndarray], stats: dict[str, Any]) -> Frame:
+    depth = arrays.get("depth")
+    if depth is not None:
+        depth = depth[:, :, 0]               # its own array (read into it): edited in place
+        depth[~(depth > 0)] = np.inf
+    hdr = arrays.get("hdr")
+    return Frame(arrays.get("color"), None if hdr is None else hdr.astype(np.float32, copy=False), depth, stats)
 
 
 class Renderer:
@@ -107,7 +123,7 @@ class Renderer:
                 self.ctx.release()
             raise
         # submit()/result(): frames whose readback is under way, and pixel buffers to reuse.
-        self._in_flight: deque[tuple[dict[str, Any], list[tuple[moderngl.Buffer, _Layout]]]]
+        self._in_flight: deque[tuple[dict[str, Any], list[tuple[str, moderngl.Buffer, _Layout]]]]
         self._in_flight = deque()
         self._spare: list[moderngl.Buffer] = []
         # Per-frame results kept while their inputs are unchanged (effective_settings, view).
@@ -169,23 +185,26 @@ class Renderer:
     def gpu_bytes(self) -> int:
         return self.pipeline.nbytes
 
-    def render(self, scene: Scene, camera: Camera | None = None) -> Frame:
-        """Render ``scene`` and read colour, HDR radiance and depth back to numpy."""
+    def render(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> Frame:
+        """Render ``scene`` and read colour, HDR radiance and depth back to numpy; ``outputs``
+        names the ones to read (the others are None: a 1080p HDR image is 25 MB of reads)."""
+        wanted = _wanted(outputs)
         stats = self.draw(scene, camera)
-        arrays = [_read(self.pipeline, self.pipeline.textures[name], channels) for name, channels in _OUTPUTS]
+        arrays = {name: _read(self.pipeline, self.pipeline.textures[name], channels) for name, channels in wanted}
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
-        return _frame(*arrays, stats)
+        return _frame(arrays, stats)
 
-    def submit(self, scene: Scene, camera: Camera | None = None) -> None:
+    def submit(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> None:
         """Draw a frame and queue its readback into pixel-buffer objects, without waiting
         for the GPU; :meth:`result` returns the oldest submitted frame. Submitting frame i+1
         before taking frame i lets the GPU render i+1 while i is copied and mapped. Frames
         equal :meth:`render`'s; their ``gpu_ms`` are those of the newest frame the GPU has
         finished (as :meth:`draw`'s), since waiting for this frame's would stall."""
+        wanted = _wanted(outputs)
         stats = self.draw(scene, camera)
         reads = []
-        for name, channels in _OUTPUTS:
+        for name, channels in wanted:
             tex = self.pipeline.textures[name]
             layout = _Layout.of(tex, channels)
             buf = next((b for b in self._spare if b.size == layout.nbytes), None)
@@ -195,7 +214,7 @@ class Renderer:
                 self._spare.remove(buf)
             # into a GL_PIXEL_PACK_BUFFER: queued, not waited for
             layout.read(self.pipeline.framebuffer((tex,), None), buf)
-            reads.append((buf, layout))
+            reads.append((name, buf, layout))
         self._in_flight.append((stats, reads))
 
     def result(self) -> Frame:
@@ -203,23 +222,23 @@ class Renderer:
         if not self._in_flight:
             raise ContextError("Renderer.result: no submitted frame is waiting")
         stats, reads = self._in_flight.popleft()
-        arrays = []
-        for buf, layout in reads:
+        arrays = {}
+        for name, buf, layout in reads:
             out = layout.empty()
             buf.read_into(out)
-            arrays.append(layout.image(out))
+            arrays[name] = layout.image(out)
         # Newest first, and only as many as two frames in flight use: a size change does
         # not leave the old size's buffers behind.
-        self._spare[:0] = [buf for buf, _ in reads]
+        self._spare[:0] = [buf for _, buf, _ in reads]
         for buf in self._spare[2 * len(_OUTPUTS):]:
             buf.release()
         del self._spare[2 * len(_OUTPUTS):]
         stats["gpu_ms"] = dict(self.pipeline.timers.last)
-        return _frame(*arrays, stats)
+        return _frame(arrays, stats)
 
     def close(self) -> None:
         """Free every GL object (and the context, if this renderer made it)."""
-        for buf in self._spare + [b for _, reads in self._in_flight for b, _ in reads]:
+        for buf in self._spare + [b for _, reads in self._in_flight for _, b, _ in reads]:
             buf.release()
         self._spare, self._in_flight = [], deque()
         if self.pipeline is not None:

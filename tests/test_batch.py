@@ -87,6 +87,20 @@ def ray_cluster():
     ray.shutdown()
 
 
+def test_only_the_outputs_asked_for_are_read_back(gl_ctx):
+    scene = rawk.Scene.from_dict(SCENE)
+    with rawk.Renderer(W, H, ctx=gl_ctx) as r:
+        full = r.render(scene)
+        part = r.render(scene, outputs=("color", "depth"))
+        r.submit(scene, outputs=["hdr"])
+        queued = r.result()
+        with pytest.raises(rawk.SettingsError, match="unknown 'normal'.*color, hdr, depth"):
+            r.render(scene, outputs=("color", "normal"))
+    assert part.hdr is None and queued.color is None and queued.depth is None
+    assert np.array_equal(part.color, full.color) and np.array_equal(part.depth, full.depth)
+    assert np.array_equal(queued.hdr, full.hdr) and queued.hdr.dtype == np.float32
+
+
 def test_submit_result_equals_render(gl_ctx):
     scene = rawk.Scene.from_dict(SCENE)
     with rawk.Renderer(W, H, ctx=gl_ctx) as r:
