@@ -7,7 +7,8 @@ Usage (pyrender and rawk in one venv; rawk-only when pyrender cannot be imported
                               [--frames 10] [--warmup 3] [--shadows] [--seed 0]
                               [--throughput-sizes 256x256 640x480] [--throughput-frames 30]
                               [--no-throughput] [--no-pyrender] [--shadow-resolution 512]
-                              [--set rawk.key=value ...] [--save-images DIR] [--gpu N]
+                              [--set rawk.key=value ...] [--rawk-outputs color,depth]
+                              [--save-images DIR] [--gpu N]
 
     # a venv for both (pyrender pins PyOpenGL 3.1.0):
     python3 -m venv peer-venv && peer-venv/bin/pip install pyrender PyOpenGL==3.1.0 \\
@@ -69,7 +70,8 @@ spot map: ``--shadow-resolution`` changes it), ``shadow.cache_mb`` large enough 
 cubes (no batching), ``shadow.updates_per_frame=16``, ``shadow.path=auto`` (calibrated once
 per GPU). ``--set key=value`` adds any rawk setting. rawk frames come from
 ``Renderer.render``, which reads back colour (uint8), HDR (float32) and linear depth each
-frame (more than pyrender's colour + depth); pyrender frames from
+frame (more than pyrender's colour + depth; ``--rawk-outputs color,depth`` reads what
+pyrender returns); pyrender frames from
 ``OffscreenRenderer.render``, which returns colour (uint8) and linear depth. Each side's
 time is the wall clock of that one call (``time.perf_counter``), median over ``--frames``
 after ``--warmup``; rawk's ``frame.stats["gpu_ms"]`` medians per stage are recorded too.
@@ -223,7 +225,7 @@ def time_rawk(args, scene: rawk.Scene, size, scenario: str, mutate=None, save: s
                 if mutate is not None:
                     mutate(i)
                 t0 = time.perf_counter()
-                frame = r.render(scene)
+                frame = r.render(scene, outputs=args.rawk_outputs)
                 dt = (time.perf_counter() - t0) * 1e3
                 if i >= warmup:
                     walls.append(dt)
@@ -246,20 +248,20 @@ def rawk_throughput(args, scene, size) -> dict:
     with rawk.Renderer(*size, settings=rawk_settings(args, "same"), gpu=args.gpu) as r:
         with r.ctx:
             for _ in range(args.warmup):
-                r.render(scene)
+                r.render(scene, outputs=args.rawk_outputs)
             # One frame in flight: frame i+1 renders while frame i is copied and mapped.
             t0 = time.perf_counter()
             for i in range(args.throughput_frames):
-                r.submit(scene)
+                r.submit(scene, outputs=args.rawk_outputs)
                 if i:
                     frame = r.result()
             frame = r.result()
             dt = time.perf_counter() - t0
             t0 = time.perf_counter()
             for _ in range(args.throughput_frames):
-                r.render(scene)
+                r.render(scene, outputs=args.rawk_outputs)
             blocking = time.perf_counter() - t0
-    assert frame.color.shape == (size[1], size[0], 3) and frame.depth.shape == (size[1], size[0])
+    assert all(getattr(frame, name).shape[:2] == (size[1], size[0]) for name in args.rawk_outputs)
     return {"fps": round(args.throughput_frames / dt, 3),
             "fps_blocking": round(args.throughput_frames / blocking, 3)}
 
@@ -498,11 +500,14 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", nargs="+", choices=("same", "local"), default=["same", "local"])
     ap.add_argument("--set", dest="rawk_set", action="append", default=[], metavar="KEY=VALUE",
                     help="extra rawk setting (repeatable)")
+    ap.add_argument("--rawk-outputs", default="color,hdr,depth",
+                    help="what rawk reads back each frame (pyrender: colour and depth)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gpu", type=int, help="EGL device index for both renderers")
     ap.add_argument("--save-images", metavar="DIR", help="write the last frame of each run as PNG")
     args = ap.parse_args(argv)
     args.rawk_set = parse_assignments(args.rawk_set)
+    args.rawk_outputs = tuple(args.rawk_outputs.split(","))
 
     peer, peer_missing = None, None
     if args.no_pyrender:
