@@ -29,6 +29,7 @@ class GpuMesh:
     count: int
     nbytes: int
     closed: bool             # Geometry.closed: back faces may be culled from outside
+    colored: bool            # has vertex colours (else the buffer holds ones)
 
 
 @dataclass
@@ -158,7 +159,7 @@ class GpuScene:
             data = np.hstack([geometry.positions, geometry.normals, uv, col]).astype(np.float32)
             idx = np.ascontiguousarray(geometry.indices, dtype=np.uint32)
             vbo, ibo = self.ctx.buffer(data.tobytes()), self.ctx.buffer(idx.tobytes())
-            gm = GpuMesh(vbo, ibo, idx.size, vbo.size + ibo.size, geometry.closed)
+            gm = GpuMesh(vbo, ibo, idx.size, vbo.size + ibo.size, geometry.closed, geometry.colors is not None)
             self.meshes[geometry.uid] = gm
         return gm
 

@@ -180,6 +180,46 @@ def test_many_lights_match_the_closed_form(render, n, bounds):
     assert np.abs(frame.hdr - exact).max() < 1e-3 * max(1.0, exact.max())
 
 
+def test_plain_coloured_and_textured_parts_of_both_kinds_in_one_frame(gl_ctx):
+    """Batches switch between G-buffer variants (texture and vertex colours on or off) and
+    material ids; every part keeps its own albedo and id whatever order they are drawn in."""
+    from rawk.meshes import Geometry
+    from rawk.reference import render_reference
+    from rawk.renderer import _read
+    corners = np.array([[-0.4, 0, 0.4], [0.4, 0, 0.4], [0.4, 0, -0.4], [-0.4, 0, -0.4]])
+    colours = np.array([[1, 0.2, 0.2], [0.2, 1, 0.2], [0.2, 0.2, 1], [1, 1, 1]])
+    uv = np.stack([(corners[:, 0] + 0.4) / 0.8, (0.4 - corners[:, 2]) / 0.8], axis=1)
+    coloured = Geometry.from_arrays(corners, [[0, 1, 2], [0, 2, 3]], colors=colours)
+    textured = Geometry.from_arrays(corners, [[0, 1, 2], [0, 2, 3]], texcoords=uv)
+    texture = np.full((4, 4, 4), (60, 200, 120, 255), np.uint8)
+    scene = rawk.Scene(camera=rawk.Camera(**TOP), ambient=(1, 1, 1))
+    parts = [("opaque", primitive("plane", size=[0.8, 0.8]), None), ("skin", coloured, None),
+             ("opaque", coloured, None), ("skin", textured, texture), ("skin", primitive("plane", size=[0.8, 0.8]), None),
+             ("opaque", textured, texture)]
+    for i, (kind, geometry, tex) in enumerate(parts):
+        x, z = -1.0 + (i % 3), -0.5 + (i // 3)
+        scene.add_mesh(geometry, transform=transform_matrix((x, 0, z)),
+                       material=rawk.Material(albedo=(0.9, 0.6, 0.3), kind=kind, texture=tex))
+    keys = {"sss.mode": "off", "aa": "none", "bloom.strength": 0.0, "light_buffer": "rgba32f"}
+    with rawk.Renderer(96, 64, ctx=gl_ctx, settings=rawk.Settings(**keys)) as r:
+        frame = r.render(scene)
+        ids = _read(r.pipeline, r.pipeline.textures["gbuffer.albedo"], 4)[..., 3]
+    exact = render_reference(scene, 96, 64).hdr
+    hit = np.isfinite(frame.depth)
+    assert hit.sum() > 600
+    # Part interiors (away from edges, where the two rasterisations may differ by a pixel).
+    core = hit & np.isfinite(render_reference(scene, 96, 64).depth)
+    close = np.abs(frame.hdr - exact).max(axis=-1) < 2e-3
+    assert close[core].mean() > 0.97
+    for i, (kind, _, _) in enumerate(parts):
+        x, z = -1.0 + (i % 3), -0.5 + (i // 3)
+        rays = pixel_rays(TOP["position"], TOP["target"], TOP["up"], TOP["fov_y"], 96, 64)
+        p, _ = plane_hits(TOP["position"], rays)
+        inside = (np.abs(p[..., 0] - x) < 0.3) & (np.abs(p[..., 2] - z) < 0.3)
+        assert inside.sum() > 40
+        assert (ids[inside] == (1.0 if kind == "skin" else 0.0)).all()
+
+
 def test_a_camera_moved_in_place_moves_the_next_frame(gl_ctx):
     """The renderer keeps the frame's view while the camera is unchanged; setting a field
     of the same Camera object must rebuild it."""

@@ -8,8 +8,12 @@ uniform sampler2D s_albedo;   // sRGB8_ALPHA8: the hardware decodes to linear
 
 in vec3 v_position;
 in vec3 v_normal;
+#if TEXTURED
 in vec2 v_uv;
+#endif
+#if VERTEX_COLOR
 in vec3 v_color;
+#endif
 flat in vec3 v_albedo;
 flat in vec4 v_specular;      // rgb specular colour, a power
 flat in int v_mirrored;
@@ -27,7 +31,14 @@ void main() {
     // Two-sided: imported models are not reliably closed, so a back face shows its back.
     if (gl_FrontFacing == (v_mirrored != 0)) n = -n;
     o_normal = vec4(n, v_specular.a);
-    o_albedo = vec4(v_albedo * v_color * texture(s_albedo, v_uv).rgb, u_material);
+    vec3 albedo = v_albedo;
+#if TEXTURED
+    albedo *= texture(s_albedo, v_uv).rgb;
+#endif
+#if VERTEX_COLOR
+    albedo *= v_color;
+#endif
+    o_albedo = vec4(albedo, u_material);
     o_specular = vec4(v_specular.rgb, 1.0);
     // 1/w from the rasteriser is the view depth of a perspective projection, exact to fp32;
     // interpolating -v_position.z over a kilometre-wide triangle is off by ~2e-4.

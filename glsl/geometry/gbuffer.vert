@@ -1,6 +1,7 @@
 // Geometry pass: view-space position and normal for the G-buffer, one instanced draw per
 // batch of parts that share a mesh. Each instance's matrices and material are per-instance
-// vertex attributes (geometry.py INSTANCE_VEC4S has the layout).
+// vertex attributes (geometry.py INSTANCE_VEC4S has the layout). TEXTURED and VERTEX_COLOR
+// pass the texture coordinates and vertex colours on only where a batch has them.
 uniform mat4 u_proj;
 
 in vec3 in_position;
@@ -14,8 +15,12 @@ in vec4 i_specular;                         // rgb specular colour, a power
 
 out vec3 v_position;
 out vec3 v_normal;
+#if TEXTURED
 out vec2 v_uv;
+#endif
+#if VERTEX_COLOR
 out vec3 v_color;
+#endif
 flat out vec3 v_albedo;
 flat out vec4 v_specular;      // rgb specular colour, a power
 flat out int v_mirrored;       // the model matrix flips handedness, and with it the winding
@@ -30,7 +35,11 @@ void main() {
     vec4 p = model_view * vec4(in_position, 1.0);
     v_position = p.xyz;
     v_normal = normal_matrix * in_normal;
+#if TEXTURED
     v_uv = in_texcoord_0;
+#endif
+#if VERTEX_COLOR
     v_color = in_color;
+#endif
     gl_Position = u_proj * p;
 }

@@ -109,7 +109,6 @@ class GeometryStage(Stage):
 
     def execute(self, io) -> None:
         ctx, view, gl = io.ctx, io.view, io.gl
-        prog = io.programs.get("geometry/gbuffer.vert", "geometry/gbuffer.frag")
         fbo = io.framebuffer(["gbuffer.normal", "gbuffer.albedo", "gbuffer.specular", "depth"], "zbuffer")
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -120,14 +119,21 @@ class GeometryStage(Stage):
         opaque = io.gpu.opaque(MATERIAL_ID)
         if opaque.items:
             self._upload(io, opaque)
-        io.uniforms(prog, u_proj=view.proj, s_albedo=0)
         # A closed mesh's back faces are culled unless the eye may be inside one of the
         # batch's instances: within its bounding sphere grown by the near plane's reach.
         eye = np.asarray(view.camera.position, np.float64)
         reach = view.camera.near * float(np.sqrt(1.0 + view.ray[0] ** 2 + view.ray[1] ** 2))
         outside = np.linalg.norm(opaque.spheres[:, :3] - eye, axis=1) > opaque.spheres[:, 3] + reach
-        material = None
+        stencil = None
+        materials: dict[int, float | None] = {}   # program -> the u_material it holds
         for batch in opaque.batches:
+            # Plain materials skip the texture and vertex-colour varyings (fewer per-vertex
+            # outputs and no texture fetch: the common case of untextured meshes).
+            prog = io.programs.get("geometry/gbuffer.vert", "geometry/gbuffer.frag", defines={
+                "TEXTURED": batch.texture is not io.gpu.white, "VERTEX_COLOR": batch.mesh.colored})
+            if prog.glo not in materials:       # this frame's uniforms, once per program
+                io.uniforms(prog, u_proj=view.proj, s_albedo=0)
+                materials[prog.glo] = None
             if batch.mesh.closed and outside[batch.first:batch.first + batch.count].all():
                 ctx.enable(moderngl.CULL_FACE)
                 # A mirrored instance's outside faces reach the screen clockwise: GL's
@@ -135,10 +141,13 @@ class GeometryStage(Stage):
                 ctx.cull_face = "front" if batch.mirrored else "back"
             else:
                 ctx.disable(moderngl.CULL_FACE)
-            if MATERIAL_ID[batch.kind] != material:
-                material = MATERIAL_ID[batch.kind]
+            material = MATERIAL_ID[batch.kind]
+            if material != stencil:
+                stencil = material
                 # Where the depth test passes, the stencil takes the material id.
                 gl.stencil(True, func=GL_ALWAYS, ref=material, op=(GL_KEEP, GL_KEEP, GL_REPLACE))
+            if materials[prog.glo] != material:
+                materials[prog.glo] = material
                 io.uniforms(prog, u_material=float(material))
             batch.texture.use(0)
             self._vao(io, prog, batch).render(moderngl.TRIANGLES, instances=batch.count)
