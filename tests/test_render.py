@@ -288,8 +288,8 @@ def test_light_boxes_skip_surfaces_beyond_the_lights_reach(gl_ctx, render):
 
 
 def test_hundreds_of_instances_keep_their_own_matrix_and_material(render):
-    # 20 x 15 boxes of one mesh: one instanced draw over three rows of the instance texture
-    # (113 instances a row). Under ambient light alone each box shows ambient * its albedo.
+    # 20 x 15 boxes of one mesh: one instanced draw, 300 instances' attributes from one
+    # buffer (past its first growth). Under ambient light alone each box shows ambient * its albedo.
     camera = dict(position=(0.0, 10.0, 0.0), target=(0.0, 0.0, 0.0), up=(0.0, 0.0, -1.0), fov_y=40.0)
     scene = rawk.Scene(camera=rawk.Camera(**camera), ambient=(1.0, 1.0, 1.0))
     rng = np.random.default_rng(5)
