@@ -99,6 +99,22 @@ def _frame(arrays: dict[str, np.ndarray], stats: dict[str, Any]) -> Frame:
     return Frame(arrays.get("color"), None if hdr is None else hdr.astype(np.float32, copy=False), depth, stats)
 
 
+class _Kept:
+    """One value kept while what it was built from is unchanged: ``owner`` compared by
+    identity, ``key()`` by equality. The key is stored as it reads once the value exists
+    (building a Camera stamps a version, which must not count as a change)."""
+
+    def __init__(self) -> None:
+        self._entry: tuple | None = None
+
+    def get(self, owner: object, key, build):
+        entry = self._entry
+        if entry is None or entry[0] is not owner or entry[1] != key():
+            value = build()
+            entry = self._entry = (owner, key(), value)
+        return entry[2]
+
+
 class Renderer:
     """``with Renderer(width, height, settings=Settings(preset="balanced")) as r: r.render(scene)``
 
@@ -127,9 +143,7 @@ class Renderer:
         self._in_flight = deque()
         self._spare: list[moderngl.Buffer] = []
         # Per-frame results kept while their inputs are unchanged (effective_settings, view).
-        self._layered: tuple | None = None
-        self._framed: tuple | None = None
-        self._view: tuple | None = None            # (camera, its version, width, height, View)
+        self._layered, self._framed, self._view = _Kept(), _Kept(), _Kept()
         self.resize(width, height)
 
     def resize(self, width: int, height: int) -> None:
@@ -142,32 +156,20 @@ class Renderer:
         # Layered once per (settings object, scene version): a frame builds no Settings.
         # Identity, not equality: Settings that compare equal can differ in what they set
         # explicitly, and that decides what the scene's settings may override.
-        cached = self._layered
-        if cached is None or cached[0] is not self.settings or cached[1] != (id(scene), scene.version):
-            cached = (self.settings, (id(scene), scene.version), self.settings.layered(scene.settings or {}))
-            self._layered = cached
-        return cached[2]
+        return self._layered.get(self.settings, lambda: (id(scene), scene.version),
+                                 lambda: self.settings.layered(scene.settings or {}))
 
     def _framed_camera(self, scene: Scene) -> Camera:
         # Built again only after something changed: a new Camera stamps a version, and an
         # unchanged stamp is what lets the scene sync skip its work.
         aspect = self.width / self.height
-        cached = self._framed
-        if cached is None or cached[:3] != (id(scene), aspect, last_stamp()):
-            camera = scene.frame_camera(aspect=aspect)
-            cached = (id(scene), aspect, last_stamp(), camera)
-            self._framed = cached
-        return cached[3]
+        return self._framed.get(scene, lambda: (aspect, last_stamp()), lambda: scene.frame_camera(aspect=aspect))
 
     def view(self, scene: Scene, camera: Camera | None = None) -> View:
         camera = camera or scene.camera or self._framed_camera(scene)
-        key = (camera, camera.version, self.width, self.height)
-        cached = self._view
-        if cached is None or cached[0] is not camera or cached[1:4] != key[1:]:   # built once per change
-            view = View(camera, camera.view_matrix(), FLIP_Y @ camera.projection_matrix(self.width / self.height),
-                        self.width, self.height)
-            cached = self._view = (*key, view)
-        return cached[4]
+        w, h = self.width, self.height
+        return self._view.get(camera, lambda: (camera.version, w, h), lambda: View(
+            camera, camera.view_matrix(), FLIP_Y @ camera.projection_matrix(w / h), w, h))
 
     def draw(self, scene: Scene, camera: Camera | None = None) -> dict[str, Any]:
         """Render into the pipeline's targets without reading back (the viewer's path).
