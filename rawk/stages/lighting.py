@@ -50,10 +50,10 @@ class LightingStage(Stage):
         else:
             self._tiled.release()
             fbo.clear(0.0, 0.0, 0.0, 0.0)
-        if io.gpu.light_count and s.light_bounds != "tiled":
-            prog = self._program(io, shadows=False)
-            self._begin(io, prog, fbo)
-            io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
+            if io.gpu.light_count:
+                prog = self._program(io, shadows=False)
+                self._begin(io, prog, fbo)
+                io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
         batches = io.shared("shadow.batches", [])
         if batches:
             prog = self._program(io, shadows=True)
