@@ -47,13 +47,13 @@ class DrawItem:
     sphere: np.ndarray        # world bounding sphere (cx, cy, cz, r)
 
 
-
 def vertex_content(program: moderngl.Program, mesh: "GpuMesh") -> tuple:
     """The mesh's vertex buffer as a vertex-array content entry for ``program``."""
     names = [a for a in VERTEX_ATTRS if a in program]
     # Attributes a program does not use are skipped in the layout ("3x4" = 12 bytes).
     fmt = " ".join(f if a in names else f"{f[0]}x4" for f, a in zip(VERTEX_FORMAT.split(), VERTEX_ATTRS))
     return (mesh.vbo, fmt, *names)
+
 
 @dataclass
 class Batch:

@@ -22,8 +22,8 @@ GL_ALWAYS, GL_KEEP, GL_REPLACE = 0x0207, 0x1E00, 0x1E01
 # Per instance, INSTANCE_VEC4S vec4 vertex attributes (divisor 1) of one buffer, in this
 # order: model-view columns 0-3, normal-matrix columns 0-2 (w unused), albedo + mirrored
 # flag, specular + power. GL 3.3 has no base instance, so each batch's vertex array binds
-# them at its first instance's offset; a per-vertex fetch from a texture instead costs
-# twice the pass on llvmpipe (BENCHMARKS.md).
+# them at its first instance's offset (nine texel fetches per vertex from a texture instead
+# made the pass ~12 % slower on llvmpipe at 32x32).
 INSTANCE_ATTRS = ("i_model_view0", "i_model_view1", "i_model_view2", "i_model_view3",
                   "i_normal0", "i_normal1", "i_normal2", "i_albedo", "i_specular")
 INSTANCE_VEC4S = len(INSTANCE_ATTRS)
@@ -125,13 +125,17 @@ class GeometryStage(Stage):
         reach = view.camera.near * float(np.sqrt(1.0 + view.ray[0] ** 2 + view.ray[1] ** 2))
         outside = np.linalg.norm(opaque.spheres[:, :3] - eye, axis=1) > opaque.spheres[:, 3] + reach
         stencil = None
+        programs: dict[tuple[bool, bool], moderngl.Program] = {}
         materials: dict[int, float | None] = {}   # program -> the u_material it holds
         for batch in opaque.batches:
             # Plain materials skip the texture and vertex-colour varyings (fewer per-vertex
             # outputs and no texture fetch: the common case of untextured meshes).
-            prog = io.programs.get("geometry/gbuffer.vert", "geometry/gbuffer.frag", defines={
-                "TEXTURED": batch.texture is not io.gpu.white, "VERTEX_COLOR": batch.mesh.colored})
-            if prog.glo not in materials:       # this frame's uniforms, once per program
+            variant = (batch.texture is not io.gpu.white, batch.mesh.colored)
+            prog = programs.get(variant)
+            if prog is None:                    # this frame's uniforms, once per program
+                prog = programs[variant] = io.programs.get(
+                    "geometry/gbuffer.vert", "geometry/gbuffer.frag",
+                    defines={"TEXTURED": variant[0], "VERTEX_COLOR": variant[1]})
                 io.uniforms(prog, u_proj=view.proj, s_albedo=0)
                 materials[prog.glo] = None
             if batch.mesh.closed and outside[batch.first:batch.first + batch.count].all():
