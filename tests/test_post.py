@@ -63,7 +63,8 @@ def test_resolve_absorbing_display_equals_the_two_passes(gl_ctx, tonemap):
     assert one.stats["stages"][-1] == "resolve+display" and two.stats["stages"][-2:] == ["resolve", "display"]
     assert "hdr#back" not in one.stats["targets"]
     assert np.array_equal(one.hdr, two.hdr)
-    # The absorbed tone map sees fp32 radiance, the display pass the fp16 hdr target's.
+    # The absorbed tone map sees the radiance in registers, the display pass the hdr target's
+    # fp32 copy of it: equal up to the compilers' arithmetic.
     diff = np.abs(one.color.astype(int) - two.color)
     assert diff.max() <= 1 and (diff > 0).mean() < 0.05
 

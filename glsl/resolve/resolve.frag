@@ -43,6 +43,6 @@ void main() {
 #endif
     o_color = vec4(radiance, 1.0);
 #if DISPLAY
-    o_display = display(radiance);   // fp32: the display stage reads hdr's rounding
+    o_display = display(radiance);   // what the display stage reads back from the fp32 hdr
 #endif
 }
