@@ -24,7 +24,7 @@ import time
 import rawk
 import peer
 import timing
-from rawk.renderer import _frame, _read, _wanted
+from rawk.renderer import _frame, _read, _source, _wanted
 
 
 def parts(r: rawk.Renderer, scene: rawk.Scene, outputs, frames: int, warmup: int = 3) -> dict:
@@ -44,7 +44,7 @@ def parts(r: rawk.Renderer, scene: rawk.Scene, outputs, frames: int, warmup: int
         t = note("finish", t)
         arrays = {}
         for name, channels in wanted:
-            arrays[name] = _read(r.pipeline, r.pipeline.textures[name], channels)
+            arrays[name] = _read(r.pipeline, _source(r.pipeline, name), channels)
             t = note(f"read {name}", t)
         stats["gpu_ms"] = r.pipeline.timers.collect_now()
         _frame(arrays, stats)

@@ -177,6 +177,7 @@ class Pipeline:
         self._specs: dict[str, tuple[Target, tuple[int, int]]] = {}
         self._fbos: dict[tuple, moderngl.Framebuffer] = {}
         self._fs_vaos: dict[int, moderngl.VertexArray] = {}
+        self._depth_out: tuple[moderngl.Texture, moderngl.Framebuffer] | None = None
         self.written: set[str] = set()
         self.in_place: set[str] = set()
         self.running: frozenset[str] = frozenset()   # slots the executing stage writes
@@ -272,6 +273,30 @@ class Pipeline:
             self._fs_vaos[program.glo] = vao
         return vao
 
+    def readback_depth(self) -> moderngl.Texture:
+        """This frame's ``depth`` with inf where nothing was hit (``Frame.depth``), made by
+        one full-screen pass into a target of its own."""
+        src = self.textures["depth"]
+        if self._depth_out is None or self._depth_out[0].size != src.size:
+            self._release_depth_out()
+            tex = self.ctx.texture(src.size, 1, dtype="f4")
+            self._depth_out = (tex, self.ctx.framebuffer([tex]))
+        tex, fbo = self._depth_out
+        bound = self.ctx.fbo
+        prog = self.programs.get("fullscreen.vert", "readback/depth.frag")
+        src.use(0)
+        prog["s_depth"].value = 0
+        fbo.use()
+        self.fullscreen_vao(prog).render(moderngl.TRIANGLES, vertices=3)
+        bound.use()
+        return tex
+
+    def _release_depth_out(self) -> None:
+        if self._depth_out is not None:
+            for obj in reversed(self._depth_out):
+                obj.release()
+            self._depth_out = None
+
     @property
     def target_bytes(self) -> int:
         return sum(FORMATS[t.format][2] * w * h for t, (w, h) in self._specs.values())
@@ -285,7 +310,10 @@ class Pipeline:
     @property
     def nbytes(self) -> int:
         """GPU bytes held: targets, scene buffers and stage-owned resources."""
-        return self.target_bytes + self.gpu_scene.nbytes + sum(s.nbytes for s in self.stages)
+        held = self.target_bytes + self.gpu_scene.nbytes + sum(s.nbytes for s in self.stages)
+        if self._depth_out is not None:
+            held += 4 * self._depth_out[0].width * self._depth_out[0].height
+        return held
 
     def run(self, scene: Scene, settings: Settings, view: View) -> list[str]:
         """Execute the stages the scene needs; returns their names in order."""
@@ -370,6 +398,7 @@ class Pipeline:
         for vao in self._fs_vaos.values():
             vao.release()
         self._fs_vaos.clear()
+        self._release_depth_out()
         for stage in self.stages:
             stage.release()
         self.gpu_scene.release()

@@ -82,6 +82,11 @@ class _Layout:
         return raw.astype(np.float32) if raw.dtype == np.float16 else raw
 
 
+def _source(pipeline: Pipeline, name: str) -> moderngl.Texture:
+    """The texture an output reads from: depth through the pass that marks misses inf."""
+    return pipeline.readback_depth() if name == "depth" else pipeline.textures[name]
+
+
 def _read(pipeline: Pipeline, tex: moderngl.Texture, channels: int) -> np.ndarray:
     """A target as an H x W x channels array, row 0 at the top."""
     layout = _Layout.of(tex, channels)
@@ -93,8 +98,7 @@ def _read(pipeline: Pipeline, tex: moderngl.Texture, channels: int) -> np.ndarra
 def _frame(arrays: dict[str, np.ndarray], stats: dict[str, Any]) -> Frame:
     depth = arrays.get("depth")
     if depth is not None:
-        depth = depth[:, :, 0]               # its own array (read into it): edited in place
-        depth[~(depth > 0)] = np.inf
+        depth = depth[:, :, 0]
     hdr = arrays.get("hdr")
     return Frame(arrays.get("color"), None if hdr is None else hdr.astype(np.float32, copy=False), depth, stats)
 
@@ -192,9 +196,10 @@ class Renderer:
         names the ones to read (the others are None: a 1080p HDR image is 25 MB of reads)."""
         wanted = _wanted(outputs)
         stats = self.draw(scene, camera)
-        arrays = {name: _read(self.pipeline, self.pipeline.textures[name], channels) for name, channels in wanted}
+        arrays = {name: _read(self.pipeline, _source(self.pipeline, name), channels) for name, channels in wanted}
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
+        stats["gpu_bytes"] = self.gpu_bytes     # with the readback's own target
         return _frame(arrays, stats)
 
     def submit(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> None:
@@ -207,7 +212,7 @@ class Renderer:
         stats = self.draw(scene, camera)
         reads = []
         for name, channels in wanted:
-            tex = self.pipeline.textures[name]
+            tex = _source(self.pipeline, name)
             layout = _Layout.of(tex, channels)
             buf = next((b for b in self._spare if b.size == layout.nbytes), None)
             if buf is None:
@@ -217,6 +222,7 @@ class Renderer:
             # into a GL_PIXEL_PACK_BUFFER: queued, not waited for
             layout.read(self.pipeline.framebuffer((tex,), None), buf)
             reads.append((name, buf, layout))
+        stats["gpu_bytes"] = self.gpu_bytes
         self._in_flight.append((stats, reads))
 
     def result(self) -> Frame:

@@ -247,6 +247,25 @@ def test_linear_depth(render):
     assert np.isinf(frame.depth[outside]).all()
 
 
+def test_depth_readback_is_the_gbuffer_depth_with_misses_inf(gl_ctx):
+    # Frame.depth comes from a pass of its own (misses -> inf on the GPU): bit-equal to the
+    # G-buffer's depth where something was hit, at every size and by render and submit alike.
+    scene = plane_scene(ANGLED, size=6.0)
+    with rawk.Renderer(40, 30, ctx=gl_ctx) as r:
+        for w, h in ((40, 30), (17, 9)):
+            r.resize(w, h)
+            frame = r.render(scene, outputs=("depth",))
+            raw = np.empty((h, w), np.float32)
+            r.pipeline.framebuffer((r.pipeline.textures["depth"],), None).read_into(
+                raw, components=1, dtype="f4", alignment=1)
+            hit = raw > 0
+            assert frame.depth.shape == (h, w) and 0 < hit.sum() < w * h
+            np.testing.assert_array_equal(frame.depth[hit], raw[hit])
+            assert np.isposinf(frame.depth[~hit]).all()
+            r.submit(scene, outputs=("depth",))
+            np.testing.assert_array_equal(r.result().depth, frame.depth)
+
+
 def test_display_is_srgb_of_hdr_with_linear_tonemap(render):
     scene = plane_scene(ANGLED, albedo=(0.9, 0.5, 0.1), ambient=(0.3, 0.3, 0.3), size=4.0)
     scene.background = (0.02, 0.2, 2.0)
