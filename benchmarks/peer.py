@@ -7,7 +7,7 @@ Usage (pyrender and rawk in one venv; rawk-only when pyrender cannot be imported
                               [--frames 10] [--warmup 3] [--shadows] [--seed 0]
                               [--throughput-sizes 256x256 640x480] [--throughput-frames 30]
                               [--no-throughput] [--no-pyrender] [--shadow-resolution 512]
-                              [--set rawk.key=value ...] [--rawk-outputs color,depth]
+                              [--set rawk.key=value ...] [--rawk-outputs color,hdr,depth]
                               [--save-images DIR] [--gpu N]
 
     # a venv for both (pyrender pins PyOpenGL 3.1.0):
@@ -69,9 +69,9 @@ balanced preset; a cube is 6 x 512^2 = 1.6 M texels against pyrender's 2048^2 = 
 spot map: ``--shadow-resolution`` changes it), ``shadow.cache_mb`` large enough for all 16
 cubes (no batching), ``shadow.updates_per_frame=16``, ``shadow.path=auto`` (calibrated once
 per GPU). ``--set key=value`` adds any rawk setting. rawk frames come from
-``Renderer.render``, which reads back colour (uint8), HDR (float32) and linear depth each
-frame (more than pyrender's colour + depth; ``--rawk-outputs color,depth`` reads what
-pyrender returns); pyrender frames from
+``Renderer.render(..., outputs=("color", "depth"))``, which reads back colour (uint8) and
+linear depth each frame, what pyrender returns (``--rawk-outputs color,hdr,depth`` adds
+rawk's float32 HDR image, which pyrender does not make); pyrender frames from
 ``OffscreenRenderer.render``, which returns colour (uint8) and linear depth. Each side's
 time is the wall clock of that one call (``time.perf_counter``), median over ``--frames``
 after ``--warmup``; rawk's ``frame.stats["gpu_ms"]`` medians per stage are recorded too.
@@ -500,7 +500,7 @@ def main(argv=None) -> int:
     ap.add_argument("--scenarios", nargs="+", choices=("same", "local"), default=["same", "local"])
     ap.add_argument("--set", dest="rawk_set", action="append", default=[], metavar="KEY=VALUE",
                     help="extra rawk setting (repeatable)")
-    ap.add_argument("--rawk-outputs", default="color,hdr,depth",
+    ap.add_argument("--rawk-outputs", default="color,depth",
                     help="what rawk reads back each frame (pyrender: colour and depth)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gpu", type=int, help="EGL device index for both renderers")
