@@ -92,6 +92,10 @@ class RawGL:
         attach(self.FRAMEBUFFER, attachment, texture_glo, level, layer)
         bind(self.FRAMEBUFFER, 0)
 
+    def flush(self) -> None:
+        """``glFlush``: hand the queued commands to the GPU now (moderngl has only finish)."""
+        self._fn("glFlush")()
+
     def gen_framebuffer(self) -> int:
         gen = self._fn("glGenFramebuffers", ctypes.c_int, ctypes.POINTER(ctypes.c_uint))
         out = ctypes.c_uint(0)

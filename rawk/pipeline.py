@@ -366,6 +366,10 @@ class Pipeline:
                 io.absorbed = absorbed
                 with self.timers.time(name):
                     stage.execute(io)
+                # The GPU starts on this stage while Python issues the next; unflushed, the
+                # driver held a 640x480 frame's work until the readback (NVIDIA: 0.6 ms of
+                # GPU time left to wait for after draw returned).
+                self.gl.flush()
                 if self.strict_gl:
                     self.check_gl(name)
                 for slot in self.in_place:   # the new contents become the slot's

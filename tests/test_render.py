@@ -266,6 +266,28 @@ def test_depth_readback_is_the_gbuffer_depth_with_misses_inf(gl_ctx):
             np.testing.assert_array_equal(r.result().depth, frame.depth)
 
 
+def test_a_frame_owes_nothing_to_the_one_before(gl_ctx):
+    # The geometry pass clears only depth, albedo (its alpha is the material id) and the
+    # z/stencil: a glossy, lit, skin-covered frame first must leave no trace in a frame
+    # whose pixels are mostly background, against a renderer that never saw the first.
+    cover = rawk.Scene(camera=rawk.Camera(near=0.05, far=100.0, **TOP))
+    cover.add_mesh(primitive("plane", size=[40, 40]), material=rawk.Material(
+        albedo=(0.9, 0.7, 0.6), specular=1.0, specular_power=64, kind="skin"))
+    cover.add_light(rawk.PointLight(position=(0.0, 1.0, 0.0), intensity=3.0, radius=5.0))
+    small = plane_scene(TOP, specular=0.5, size=1.0)
+    small.add_mesh(primitive("plane", size=[0.5, 0.5]), transform=transform_matrix((0.8, 0.01, 0.0)),
+                   material=rawk.Material(albedo=(0.8, 0.6, 0.5), kind="skin"))
+    small.add_light(rawk.PointLight(position=(0.2, 1.0, 0.0), intensity=2.0, radius=3.0))
+    for mask in ("stencil", "discard"):
+        with rawk.Renderer(24, 24, ctx=gl_ctx) as used, rawk.Renderer(24, 24, ctx=gl_ctx) as fresh:
+            used.pipeline.stages[[s.name for s in used.pipeline.stages].index("skin")].mask = mask
+            used.render(cover)
+            after, alone = used.render(small), fresh.render(small)
+            assert np.isinf(alone.depth).sum() > 24 * 24 // 2
+            for name in ("color", "hdr", "depth"):
+                np.testing.assert_array_equal(getattr(after, name), getattr(alone, name), err_msg=f"{mask} {name}")
+
+
 def test_display_is_srgb_of_hdr_with_linear_tonemap(render):
     scene = plane_scene(ANGLED, albedo=(0.9, 0.5, 0.1), ambient=(0.3, 0.3, 0.3), size=4.0)
     scene.background = (0.02, 0.2, 2.0)

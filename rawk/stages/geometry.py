@@ -109,10 +109,15 @@ class GeometryStage(Stage):
 
     def execute(self, io) -> None:
         ctx, view, gl = io.ctx, io.view, io.gl
+        # Cleared: depth (0 = nothing hit), the material id in albedo.a and the z/stencil.
+        # Every read of normal and specular is at a pixel drawn this frame (depth > 0 or a
+        # skin id), so they are not: the clear cost as much as the draw (write_rate.py).
+        clear = io.framebuffer(["gbuffer.albedo", "depth"], "zbuffer")
+        clear.use()
+        clear.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        io.clear_stencil(MATERIAL_ID["opaque"])
         fbo = io.framebuffer(["gbuffer.normal", "gbuffer.albedo", "gbuffer.specular", "depth"], "zbuffer")
         fbo.use()
-        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        io.clear_stencil(MATERIAL_ID["opaque"])
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
