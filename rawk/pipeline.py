@@ -107,6 +107,9 @@ class FrameIO:
         self._shared: dict = {}
         self._pipeline = pipeline
         self.absorbed: Stage | None = None   # the next stage, when the running one does its work
+        # Slots something still reads after the running stage: a later stage or the caller
+        # (Pipeline.run's ``keep``). A stage may leave unwritten an output not in it.
+        self.live: frozenset[str] = frozenset()
 
     def share(self, name: str, value) -> None:
         """Hand a non-texture result (the shadow batches) to later stages of this frame."""
@@ -315,8 +318,10 @@ class Pipeline:
             held += 4 * self._depth_out[0].width * self._depth_out[0].height
         return held
 
-    def run(self, scene: Scene, settings: Settings, view: View) -> list[str]:
-        """Execute the stages the scene needs; returns their names in order."""
+    def run(self, scene: Scene, settings: Settings, view: View,
+            keep: frozenset[str] = frozenset(("color", "hdr", "depth"))) -> list[str]:
+        """Execute the stages the scene needs; returns their names in order. ``keep``: the
+        slots the caller reads once the frame is done (the rest need only feed the stages)."""
         w, h = view.width, view.height
         if w > self.max_size[0] or h > self.max_size[1]:
             raise ContextError(f"viewport {w}x{h} exceeds this GPU's limit of "
@@ -357,10 +362,16 @@ class Pipeline:
         outer = self.ctx.fbo
         if not isinstance(outer, moderngl.Framebuffer) or outer in self._fbos.values():   # the caller's, never ours
             outer = self._outer
+        live_after, live = [], frozenset(keep)
+        for _, _, _, _, reads in reversed(steps):
+            live_after.append(live)
+            live = live | reads
+        live_after.reverse()
         self.written = set()
         self.ctx.front_face = FRONT_FACE
         try:
-            for name, stage, absorbed, writes, reads in steps:
+            for (name, stage, absorbed, writes, reads), live in zip(steps, live_after):
+                io.live = live
                 self.in_place = {s for s in writes if s in reads and s in self.written}
                 self.running = frozenset(writes)
                 io.absorbed = absorbed

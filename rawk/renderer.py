@@ -178,10 +178,13 @@ class Renderer:
     def draw(self, scene: Scene, camera: Camera | None = None) -> dict[str, Any]:
         """Render into the pipeline's targets without reading back (the viewer's path).
         GPU times in the stats are those of a frame a few frames old."""
+        return self._draw(scene, camera, OUTPUTS)
+
+    def _draw(self, scene: Scene, camera: Camera | None, keep) -> dict[str, Any]:
         t0 = time.perf_counter()
         settings = self.effective_settings(scene)
         view = self.view(scene, camera)
-        stages = self.pipeline.run(scene, settings, view)
+        stages = self.pipeline.run(scene, settings, view, keep=frozenset(keep))
         return {**self.pipeline.stats, "stages": stages, "cpu_ms": (time.perf_counter() - t0) * 1e3,
                 "gpu_ms": dict(self.pipeline.timers.last), "settings": settings.as_dict(),
                 "renderer": self.ctx.info["GL_RENDERER"], "lights": self.pipeline.gpu_scene.light_count,
@@ -195,7 +198,7 @@ class Renderer:
         """Render ``scene`` and read colour, HDR radiance and depth back to numpy; ``outputs``
         names the ones to read (the others are None: a 1080p HDR image is 25 MB of reads)."""
         wanted = _wanted(outputs)
-        stats = self.draw(scene, camera)
+        stats = self._draw(scene, camera, [name for name, _ in wanted])
         arrays = {name: _read(self.pipeline, _source(self.pipeline, name), channels) for name, channels in wanted}
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
@@ -209,7 +212,7 @@ class Renderer:
         equal :meth:`render`'s; their ``gpu_ms`` are those of the newest frame the GPU has
         finished (as :meth:`draw`'s), since waiting for this frame's would stall."""
         wanted = _wanted(outputs)
-        stats = self.draw(scene, camera)
+        stats = self._draw(scene, camera, [name for name, _ in wanted])
         reads = []
         for name, channels in wanted:
             tex = _source(self.pipeline, name)

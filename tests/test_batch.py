@@ -87,10 +87,14 @@ def ray_cluster():
     ray.shutdown()
 
 
-def test_only_the_outputs_asked_for_are_read_back(gl_ctx):
+@pytest.mark.parametrize("settings", [{}, {"aa": "none", "bloom.strength": 0.0}])
+def test_only_the_outputs_asked_for_are_read_back(gl_ctx, settings):
+    # The second settings put display inside resolve, which then skips the hdr write when
+    # the caller does not keep hdr: the colour must not change.
     scene = rawk.Scene.from_dict(SCENE)
-    with rawk.Renderer(W, H, ctx=gl_ctx) as r:
+    with rawk.Renderer(W, H, ctx=gl_ctx, settings=rawk.Settings(**settings)) as r:
         full = r.render(scene)
+        assert ("resolve+display" in full.stats["stages"]) == bool(settings)
         part = r.render(scene, outputs=("color", "depth"))
         r.submit(scene, outputs=["hdr"])
         queued = r.result()

@@ -20,9 +20,15 @@ uniform sampler2D s_light;
 uniform vec3 u_ambient;
 uniform vec3 u_background;
 
+// HDR 0 (only with DISPLAY): the caller keeps no hdr, so the colour is the only output.
+#if HDR
 layout(location = 0) out vec4 o_color;
 #if DISPLAY
 layout(location = 1) out vec4 o_display;
+#endif
+#else
+vec4 o_color;
+layout(location = 0) out vec4 o_display;
 #endif
 
 void main() {

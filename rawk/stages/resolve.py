@@ -38,7 +38,10 @@ class ResolveStage(Stage):
         has_light = io.has("light")
         rgb = io.has("light.specular")
         display = io.absorbed
-        defines = {"HAS_LIGHT": has_light, "SPECULAR_RGB": rgb, "DISPLAY": display is not None}
+        # With display inside the pass and nothing reading hdr afterwards (the caller did
+        # not ask for it), only the colour is written: hdr is the pass's widest write.
+        hdr = display is None or "hdr" in io.live
+        defines = {"HAS_LIGHT": has_light, "SPECULAR_RGB": rgb, "DISPLAY": display is not None, "HDR": hdr}
         if display is not None:
             defines.update(display.defines(io.settings))
         prog = io.programs.get("fullscreen.vert", "resolve/resolve.frag", defines=defines)
@@ -51,5 +54,5 @@ class ResolveStage(Stage):
         io.uniforms(prog, u_ambient=tuple(io.scene.ambient), u_background=tuple(io.scene.background))
         if display is not None:
             display.uniforms(io, prog)
-        io.framebuffer(["hdr", "color"] if display is not None else ["hdr"]).use()
+        io.framebuffer(["hdr"] * hdr + ["color"] * (display is not None)).use()
         io.fullscreen(prog)
