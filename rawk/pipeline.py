@@ -4,7 +4,7 @@ from __future__ import annotations
 from collections import deque
 from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Collection, Mapping, Sequence
 
 import moderngl
 import numpy as np
@@ -319,9 +319,10 @@ class Pipeline:
         return held
 
     def run(self, scene: Scene, settings: Settings, view: View,
-            keep: frozenset[str] = frozenset(("color", "hdr", "depth"))) -> list[str]:
+            keep: Collection[str] | None = None) -> list[str]:
         """Execute the stages the scene needs; returns their names in order. ``keep``: the
-        slots the caller reads once the frame is done (the rest need only feed the stages)."""
+        slots the caller reads once the frame is done (None: all of them); the others need
+        only feed the stages."""
         w, h = view.width, view.height
         if w > self.max_size[0] or h > self.max_size[1]:
             raise ContextError(f"viewport {w}x{h} exceeds this GPU's limit of "
@@ -362,7 +363,7 @@ class Pipeline:
         outer = self.ctx.fbo
         if not isinstance(outer, moderngl.Framebuffer) or outer in self._fbos.values():   # the caller's, never ours
             outer = self._outer
-        live_after, live = [], frozenset(keep)
+        live_after, live = [], frozenset(wanted if keep is None else keep)
         for _, _, _, _, reads in reversed(steps):
             live_after.append(live)
             live = live | reads
