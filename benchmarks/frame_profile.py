@@ -30,6 +30,9 @@ from rawk.renderer import _frame, _read, _source, _wanted
 def parts(r: rawk.Renderer, scene: rawk.Scene, outputs, frames: int, warmup: int = 3) -> dict:
     wanted = _wanted(outputs)
     rows: dict[str, list[float]] = {}
+    warming = peer.WarmUp(warmup, 1.0)      # GPU clocks come up under load
+    while warming():
+        r.render(scene, outputs=outputs)
 
     def note(key, t0):
         t = time.perf_counter()

@@ -4,7 +4,7 @@ depth read back to numpy, per-stage GPU ms of rawk, frames/s, and every pyrender
 Usage (pyrender and rawk in one venv; rawk-only when pyrender cannot be imported):
 
     python benchmarks/peer.py [--sizes 640x480 1920x1080] [--lights 4 64 1024]
-                              [--frames 10] [--warmup 3] [--shadows] [--seed 0]
+                              [--frames 10] [--warmup 3] [--warmup-s 1] [--shadows] [--seed 0]
                               [--throughput-sizes 256x256 640x480] [--throughput-frames 30]
                               [--no-throughput] [--no-pyrender] [--shadow-resolution 512]
                               [--set rawk.key=value ...] [--rawk-outputs color,hdr,depth]
@@ -74,7 +74,7 @@ linear depth each frame, what pyrender returns (``--rawk-outputs color,hdr,depth
 rawk's float32 HDR image, which pyrender does not make); pyrender frames from
 ``OffscreenRenderer.render``, which returns colour (uint8) and linear depth. Each side's
 time is the wall clock of that one call (``time.perf_counter``), median over ``--frames``
-after ``--warmup``; rawk's ``frame.stats["gpu_ms"]`` medians per stage are recorded too.
+after a warm-up of at least ``--warmup`` frames and ``--warmup-s`` seconds; rawk's ``frame.stats["gpu_ms"]`` medians per stage are recorded too.
 
 Known pyrender facts this script handles (each is recorded in the JSON, not fought):
 - It shades at most 4 lights of each type per object by default (``MAX_N_LIGHTS = 4`` in
@@ -209,6 +209,23 @@ def rawk_settings(args, scenario: str) -> rawk.Settings:
 
 # --------------------------------------------------------------------------- measurement
 
+class WarmUp:
+    """Warm-up before the timed frames: at least ``frames`` frames and ``seconds`` of rendering
+    (the same rule for both renderers). The H100's clocks take about a second of load to come
+    up after an idle spell: with three frames only, some rows' first timed frames ran up to
+    3x slower than the rest."""
+
+    def __init__(self, frames: int, seconds: float) -> None:
+        self.frames, self.seconds = frames, seconds
+        self.start, self.done = time.perf_counter(), 0
+
+    def __call__(self) -> bool:
+        """True while still warming up; count one frame."""
+        warming = self.done < self.frames or time.perf_counter() - self.start < self.seconds
+        self.done += 1
+        return warming
+
+
 def median(values) -> float | None:
     return round(statistics.median(values), 3) if values else None
 
@@ -220,14 +237,15 @@ def time_rawk(args, scene: rawk.Scene, size, scenario: str, mutate=None, save: s
     settings = rawk_settings(args, scenario)
     with rawk.Renderer(width, height, settings=settings, gpu=args.gpu) as r:
         with r.ctx:
-            frame = None
-            for i in range(warmup + args.frames):
+            frame, i, warming = None, 0, WarmUp(warmup, args.warmup_s)
+            while len(walls) < args.frames:
                 if mutate is not None:
                     mutate(i)
+                i += 1
                 t0 = time.perf_counter()
                 frame = r.render(scene, outputs=args.rawk_outputs)
                 dt = (time.perf_counter() - t0) * 1e3
-                if i >= warmup:
+                if not warming():
                     walls.append(dt)
                     for k, v in frame.stats["gpu_ms"].items():
                         gpu.setdefault(k, []).append(v)
@@ -247,7 +265,8 @@ def time_rawk(args, scene: rawk.Scene, size, scenario: str, mutate=None, save: s
 def rawk_throughput(args, scene, size) -> dict:
     with rawk.Renderer(*size, settings=rawk_settings(args, "same"), gpu=args.gpu) as r:
         with r.ctx:
-            for _ in range(args.warmup):
+            warming = WarmUp(args.warmup, args.warmup_s)
+            while warming():
                 r.render(scene, outputs=args.rawk_outputs)
             # One frame in flight: frame i+1 renders while frame i is copied and mapped.
             t0 = time.perf_counter()
@@ -392,16 +411,15 @@ class Peer:
                     out["note"] = f"pyrender shades only {spot_cap} of {n} shadowed spot lights"
             else:
                 out["light_cap"] = cap
+            warming = WarmUp(args.warmup, args.warmup_s)
+            while warming():
+                color, depth = self._render(r, scene, flags, where)
             walls = []
-            t_start = None
-            for i in range(args.warmup + frames):
-                if i == args.warmup:
-                    t_start = time.perf_counter()
+            t_start = time.perf_counter()
+            for _ in range(frames):
                 t0 = time.perf_counter()
                 color, depth = self._render(r, scene, flags, where)
-                dt = (time.perf_counter() - t0) * 1e3
-                if i >= args.warmup:
-                    walls.append(dt)
+                walls.append((time.perf_counter() - t0) * 1e3)
             total = time.perf_counter() - t_start
             assert color.shape == (height, width, 3) and depth.shape == (height, width)
             if throughput:
@@ -491,6 +509,8 @@ def main(argv=None) -> int:
     ap.add_argument("--frames", type=int, default=10, help="timed frames per configuration")
     ap.add_argument("--warmup", type=int, default=3,
                     help="untimed frames first (rawk's shadow runs use at least 2: warm from frame 2 on)")
+    ap.add_argument("--warmup-s", type=float, default=1.0,
+                    help="and at least this many seconds of warm-up (GPU clocks come up under load)")
     ap.add_argument("--shadows", action="store_true", help="also run the 16-shadowed-lights scenario")
     ap.add_argument("--shadow-resolution", type=int, default=512, help="rawk cube face size")
     ap.add_argument("--throughput-sizes", type=size_arg, nargs="+", default=[(256, 256), (640, 480)])
@@ -527,7 +547,7 @@ def main(argv=None) -> int:
         ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
         cwd=Path(__file__).resolve().parent).stdout.strip()
     records: list[dict] = []
-    common = {"triangles": tris, "objects": len(items) - 1, "frames": args.frames, "warmup": args.warmup,
+    common = {"triangles": tris, "objects": len(items) - 1, "frames": args.frames, "warmup": args.warmup, "warmup_s": args.warmup_s,
               "seed": args.seed, "commit": commit}
 
     def save_path(tag: str, who: str) -> str | None:
@@ -602,7 +622,7 @@ def main(argv=None) -> int:
     if peer:
         print(f"pyrender: {peer.info.get('renderer', '?')} (pyrender {peer.version()}, numpy {np.__version__})")
     print(f"scene: {tris} triangles, {len(items) - 1} objects + plane; frames {args.frames} after "
-          f"{args.warmup} warm-up; per-frame wall-clock medians incl. colour+depth readback")
+          f"a warm-up of >= {args.warmup} frames and {args.warmup_s} s; per-frame wall-clock medians incl. colour+depth readback")
     print(table(records, peer_missing))
     if peer and peer.failures:
         print("pyrender failures:")
