@@ -8,7 +8,7 @@ Usage (pyrender and rawk in one venv; rawk-only when pyrender cannot be imported
                               [--throughput-sizes 256x256 640x480] [--throughput-frames 30]
                               [--no-throughput] [--no-pyrender] [--shadow-resolution 512]
                               [--set rawk.key=value ...] [--rawk-outputs color,hdr,depth]
-                              [--save-images DIR] [--gpu N]
+                              [--forward] [--plot PNG] [--save-images DIR] [--gpu N]
 
     # a venv for both (pyrender pins PyOpenGL 3.1.0):
     python3 -m venv peer-venv && peer-venv/bin/pip install pyrender PyOpenGL==3.1.0 \\
@@ -196,8 +196,8 @@ def rawk_scene(geo, items, palette, scenario: str, n: int, seed: int) -> rawk.Sc
     return scene
 
 
-def rawk_settings(args, scenario: str) -> rawk.Settings:
-    keys = {"preset": "balanced", "aa": "none", "bloom.strength": 0.0, "sss.mode": "off"}
+def rawk_settings(args, scenario: str, extra: dict | None = None) -> rawk.Settings:
+    keys = {"preset": "balanced", "aa": "none", "bloom.strength": 0.0, "sss.mode": "off", **(extra or {})}
     if scenario == "shadows":
         res = args.shadow_resolution
         cube_mib = 6 * res * res * 2 / 2**20
@@ -230,11 +230,12 @@ def median(values) -> float | None:
     return round(statistics.median(values), 3) if values else None
 
 
-def time_rawk(args, scene: rawk.Scene, size, scenario: str, mutate=None, save: str | None = None):
+def time_rawk(args, scene: rawk.Scene, size, scenario: str, mutate=None, save: str | None = None,
+              extra: dict | None = None):
     width, height = size
     walls, gpu, maps = [], {}, []
     warmup = max(args.warmup, 2) if scenario == "shadows" else args.warmup   # warm: frame 2 on
-    settings = rawk_settings(args, scenario)
+    settings = rawk_settings(args, scenario, extra)
     with rawk.Renderer(width, height, settings=settings, gpu=args.gpu) as r:
         with r.ctx:
             frame, i, warming = None, 0, WarmUp(warmup, args.warmup_s)
@@ -451,6 +452,45 @@ class Peer:
 
 # --------------------------------------------------------------------------- report
 
+def plot(records: list[dict], path: str, renderer: str) -> None:
+    """Wall ms per frame against light count: one panel per scenario and size, a line each
+    for rawk (light pre-pass), rawk's forward baseline and pyrender (absent where it failed)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    frames = [r for r in records if r.get("kind") == "frame" and r["scenario"] in ("same", "local")]
+    panels = sorted({(r["scenario"], tuple(r["size"])) for r in frames}, key=lambda k: (k[0] != "same", k[1]))
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter, ScalarFormatter
+    cols = min(2, len(panels))
+    rows_n = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows_n, cols, figsize=(4.6 * cols, 3.4 * rows_n), squeeze=False)
+    for ax in axes.flat[len(panels):]:
+        ax.set_visible(False)
+    for ax, (scenario, size) in zip(axes.flat, panels):
+        rows = sorted((r for r in frames if r["scenario"] == scenario and tuple(r["size"]) == size),
+                      key=lambda r: r["lights"])
+        for label, get in (("rawk (pre-pass)", lambda r: r["rawk"]["ms"]),
+                           ("rawk forward", lambda r: (r.get("rawk_forward") or {}).get("ms")),
+                           ("pyrender", lambda r: (r.get("pyrender") or {}).get("ms"))):
+            pts = [(r["lights"], get(r)) for r in rows if get(r)]
+            if pts:
+                ax.plot(*zip(*pts), marker="o", label=label)
+        ax.set(xscale="log", yscale="log", xlabel="lights", ylabel="ms per frame",
+               title=f"{scenario} lights, {size[0]}x{size[1]}")
+        ax.set_xticks([r["lights"] for r in rows])
+        ax.xaxis.set_major_formatter(ScalarFormatter())
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax.yaxis.set_minor_locator(LogLocator(subs=(2.0, 5.0)))
+        ax.yaxis.set_minor_formatter(FormatStrFormatter("%g"))
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.suptitle(f"peer scene on {renderer}; colour + depth read back each frame", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def size_arg(text: str) -> tuple[int, int]:
     try:
         w, h = text.lower().split("x")
@@ -479,6 +519,8 @@ def table(records: list[dict], peer_missing: str | None) -> str:
         if pr.get("error"):
             note = ("pyrender: shader fails to build" if "shader build failed" in pr["error"]
                     else "pyrender: " + pr["error"].splitlines()[0][:60])
+        if rec.get("rawk_forward"):
+            note = "; ".join(x for x in (f"rawk forward {fmt(rec['rawk_forward']['ms'])} ms", note) if x)
         if rec["scenario"] == "shadows":
             note = "; ".join(x for x in (f"rawk maps/frame {fmt(rec['rawk'].get('shadow_maps_rendered_per_frame'), 0)}",
                                          note) if x)
@@ -522,6 +564,9 @@ def main(argv=None) -> int:
                     help="extra rawk setting (repeatable)")
     ap.add_argument("--rawk-outputs", default="color,depth",
                     help="what rawk reads back each frame (pyrender: colour and depth)")
+    ap.add_argument("--forward", action="store_true",
+                    help="also time rawk's forward baseline (pipeline=forward) in the same/local runs")
+    ap.add_argument("--plot", metavar="PNG", help="ms per frame against light count (needs matplotlib)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gpu", type=int, help="EGL device index for both renderers")
     ap.add_argument("--save-images", metavar="DIR", help="write the last frame of each run as PNG")
@@ -562,12 +607,13 @@ def main(argv=None) -> int:
                 tag = f"{scenario}_{n}_{size[0]}x{size[1]}"
                 scene = rawk_scene(geo, items, palette, scenario, n, args.seed)
                 rk = time_rawk(args, scene, size, scenario, save=save_path(tag, "rawk"))
+                fw = time_rawk(args, scene, size, scenario, extra={"pipeline": "forward"}) if args.forward else None
                 pr = peer.run(args, geo, items, palette, scenario, n, size, frames=args.frames,
                               save=save_path(tag, "pyrender")) if peer else None
                 emit({"kind": "frame", "scenario": scenario, "lights": n, "size": list(size),
                       "rawk_radius": LOCAL_RADIUS if scenario == "local" else SAME_RADIUS,
                       "rawk": rk, "pyrender": pr, "ratio": ratio(pr and pr.get("ms"), rk["ms"]),
-                      **common}, records)
+                      **({"rawk_forward": fw} if fw else {}), **common}, records)
 
     if args.shadows:
         n = SHADOW_LIGHTS
@@ -624,6 +670,8 @@ def main(argv=None) -> int:
     print(f"scene: {tris} triangles, {len(items) - 1} objects + plane; frames {args.frames} after "
           f"a warm-up of >= {args.warmup} frames and {args.warmup_s} s; per-frame wall-clock medians incl. colour+depth readback")
     print(table(records, peer_missing))
+    if args.plot:
+        plot(records, args.plot, rawk_info["GL_RENDERER"])
     if peer and peer.failures:
         print("pyrender failures:")
         for f in peer.failures:
