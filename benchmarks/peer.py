@@ -9,6 +9,7 @@ Usage (pyrender and rawk in one venv; rawk-only when pyrender cannot be imported
                               [--no-throughput] [--no-pyrender] [--shadow-resolution 512]
                               [--set rawk.key=value ...] [--rawk-outputs color,hdr,depth]
                               [--forward] [--plot PNG] [--save-images DIR] [--gpu N]
+    python benchmarks/peer.py --plot-from OUTPUT --plot PNG   # the plot of an earlier run
 
     # a venv for both (pyrender pins PyOpenGL 3.1.0):
     python3 -m venv peer-venv && peer-venv/bin/pip install pyrender PyOpenGL==3.1.0 \\
@@ -570,7 +571,17 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gpu", type=int, help="EGL device index for both renderers")
     ap.add_argument("--save-images", metavar="DIR", help="write the last frame of each run as PNG")
+    ap.add_argument("--plot-from", metavar="OUTPUT",
+                    help="only draw --plot from an earlier run's output (its JSON lines), then exit")
     args = ap.parse_args(argv)
+    if args.plot_from:
+        if not args.plot:
+            ap.error("--plot-from needs --plot PNG")
+        lines = Path(args.plot_from).read_text().splitlines()
+        records = [json.loads(ln) for ln in lines if ln.startswith("{")]
+        info = next((r for r in records if r.get("kind") == "info"), {})
+        plot(records, args.plot, info.get("rawk", {}).get("GL_RENDERER", "?"))
+        return 0
     args.rawk_set = parse_assignments(args.rawk_set)
     args.rawk_outputs = tuple(args.rawk_outputs.split(","))
 
