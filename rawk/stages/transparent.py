@@ -63,29 +63,38 @@ class TransparentStage(Stage):
         eye = np.asarray(view.camera.position, np.float64)
         layers = io.shared("shadow.layers", {})
         lights = [l for l in scene.lights if l.intensity > 0 and any(l.color)]
-        if lights:
+        # Each light's TEXELS * 4 floats once, then every (item, light) pair whose bounding
+        # spheres meet, in item order and light order within an item (numpy, not a loop
+        # over pairs: 65 parts x 1,024 lights cost ~0.9 s a frame in Python).
+        table = np.zeros((len(lights), TEXELS * 4), np.float64)
+        reach = np.zeros(len(lights))
+        shadowed_out = np.zeros(len(lights), bool)
+        for i, l in enumerate(lights):
+            # diag(1/r) R^T, sent by columns: the shader's mat3() takes columns.
+            to_unit = np.asarray(l.rotation_matrix()) / np.asarray(l.radii, np.float64)   # its transpose
+            reach[i] = max(l.radii)
+            layer = layers.get(id(l), -1) if l.shadows else -1
+            shadowed_out[i] = l.shadows and layer < 0
+            table[i] = [*(np.asarray(l.position, np.float64) - eye), reach[i], *to_unit[0], 0,
+                        *to_unit[1], 0, *to_unit[2], 0, *(np.asarray(l.color) * l.intensity), layer]
+        near = np.zeros((len(items), len(lights)), bool)
+        if lights and items:
             centres = np.array([l.position for l in lights], np.float64)
-            reach = np.array([max(l.radii) for l in lights])
-        rows, ranges, unshadowed = [], [], 0
-        for item in items:
-            first = len(rows)
-            if lights:
-                near = np.linalg.norm(centres - item.sphere[:3], axis=1) <= reach + item.sphere[3]
-                for i in np.flatnonzero(near):
-                    l = lights[i]
-                    rot, radii = np.asarray(l.rotation_matrix()), np.asarray(l.radii, np.float64)
-                    # diag(1/r) R^T, sent by columns: the shader's mat3() takes columns.
-                    to_unit = rot / radii              # its transpose: rows = columns
-                    layer = layers.get(id(l), -1) if l.shadows else -1
-                    unshadowed += l.shadows and layer < 0
-                    rows.append(np.concatenate([
-                        [*(centres[i] - eye), reach[i]], [*to_unit[0], 0], [*to_unit[1], 0], [*to_unit[2], 0],
-                        [*(np.asarray(l.color) * l.intensity), layer]]))
-            ranges.append((first, len(rows) - first))
+            spheres = np.array([item.sphere for item in items], np.float64)
+            step = max(1, 1_000_000 // len(lights))      # bounds the distance array's size
+            for a in range(0, len(items), step):
+                part = spheres[a:a + step]
+                near[a:a + step] = (np.linalg.norm(centres[None] - part[:, None, :3], axis=2)
+                                    <= reach[None] + part[:, 3:4])
+        counts = near.sum(axis=1)
+        firsts = np.concatenate([[0], np.cumsum(counts)[:-1]]) if len(items) else np.zeros(0, int)
+        ranges = [(int(f), int(c)) for f, c in zip(firsts, counts)]
+        pairs = np.nonzero(near)[1]          # row-major: item by item, lights in order
+        rows = table[pairs]
+        unshadowed = int(shadowed_out[pairs].sum())
         height = max(1, -(-len(rows) // PER_ROW))
         data = np.zeros((height * PER_ROW, TEXELS * 4), np.float32)
-        if rows:
-            data[:len(rows)] = rows
+        data[:len(rows)] = rows
         limit = io.ctx.info["GL_MAX_TEXTURE_SIZE"]
         if height > limit:
             raise ContextError(f"{len(rows)} (object, light) pairs of forward-lit objects exceed this "
@@ -119,12 +128,14 @@ class TransparentStage(Stage):
 
     @staticmethod
     def _draw(io, prog, items, ranges, opacity: float | None = None) -> None:
-        for item, (first, count) in zip(items, ranges):
-            normal_matrix = np.linalg.inv(item.model[:3, :3]).T
+        linear = np.array([item.model[:3, :3] for item in items], np.float64).reshape(-1, 3, 3)
+        normal_matrices = np.linalg.inv(linear).transpose(0, 2, 1)    # all at once, not per part
+        mirrored = np.linalg.det(linear) < 0
+        for item, (first, count), normal_matrix, flip in zip(items, ranges, normal_matrices, mirrored):
             io.uniforms(prog, u_model=item.model, u_normal_matrix=normal_matrix, u_albedo=item.albedo,
                         u_specular=item.specular, u_power=item.power,
                         u_opacity=item.opacity if opacity is None else opacity,
-                        u_mirrored=bool(np.linalg.det(item.model[:3, :3]) < 0), u_first=first, u_count=count)
+                        u_mirrored=bool(flip), u_first=first, u_count=count)
             item.texture.use(0)
             io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
 
