@@ -77,12 +77,13 @@ class GeometryStage(Stage):
             self._staging[:, 7:9] = opaque.materials
             self._staged = opaque
             self._drop_vaos()
-        data = self._staging
-        mv = io.view.view @ opaque.models
-        data[:, 0:4, :] = mv.transpose(0, 2, 1)                  # columns
+        data, view = self._staging, io.view.view
+        # Both as one (n*rows, k) @ (k, k) product: numpy's stacked matmul over n small
+        # matrices cost 3x as much. Columns of V M are the rows of M^T V^T.
+        data[:, 0:4, :] = (opaque.models.transpose(0, 2, 1).reshape(-1, 4) @ view.T).reshape(n, 4, 4)
         # The normal matrix is inv(V M)^T; its columns are the rows of inv(M) V^T (the view
         # is a rotation: inv(V) = V^T), and inv(M) is computed once with the items.
-        data[:, 4:7, :3] = opaque.inverse3 @ io.view.view[:3, :3].T
+        data[:, 4:7, :3] = (opaque.inverse3.reshape(-1, 3) @ view[:3, :3].T).reshape(n, 3, 3)
         # Room for at least MIN_INSTANCES, grown by doubling, given back when the parts
         # fall under a quarter of it.
         held = self._buffer.size if self._buffer is not None else 0
