@@ -1,13 +1,14 @@
 #!/usr/bin/env bash
 # Every benchmark of BENCHMARKS.md in one go; results as JSON lines under DIR.
-#   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass trade batch target floor cpu cross peer demo)
+#   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass trade batch target floor
+#                                             write cpu profile cross peer peerplot demo)
 # RAWK_COMMIT names the commit measured where .git is not the tree's own.
 # RAWK_STEP_TIMEOUT (seconds, default 900) bounds each step, so one slow step cannot
 # cost the others their results.
 set -uo pipefail
 out=${1:?usage: benchmarks/run_all.sh DIR [STEP ...]}
 shift
-steps=${*:-light shadow skin glass trade batch target floor cpu cross peer demo}
+steps=${*:-light shadow skin glass trade batch target floor write cpu profile cross peer peerplot demo}
 mkdir -p "$out"
 here=$(cd "$(dirname "$0")" && pwd)
 export PYTHONUNBUFFERED=1
@@ -39,8 +40,12 @@ modes=render,submit,batch1,batch2; python3 -c "import ray" 2>/dev/null && modes=
 want batch && timeout "$t" python3 "$here/batch_throughput.py" --modes "$modes" | tee "$out/batch_throughput.jsonl"
 want target && timeout "$t" python3 "$here/demo_target.py" --set shadow.cache_mb=256 | tee "$out/demo_target.jsonl"
 want floor && timeout "$t" python3 "$here/fill_floor.py" --width 1920 --height 1080 --lights 1024 | tee "$out/fill_floor.jsonl"
+want write && timeout "$t" python3 "$here/write_rate.py" | tee "$out/write_rate.jsonl"
 want cpu && timeout "$t" python3 "$here/cpu_cost.py" | tee "$out/cpu_cost.jsonl"
+want profile && timeout "$t" python3 "$here/frame_profile.py" --frames 30 | tee "$out/frame_profile.txt"
 want cross && timeout "$t" python3 "$here/crossover.py" --plot "$out/crossover.png" | tee "$out/crossover.jsonl"
 want peer && timeout "$t" python3 "$here/peer.py" --frames 10 --shadows | tee "$out/peer.txt"
+want peerplot && timeout "$t" python3 "$here/peer.py" --frames 10 --forward --no-throughput \
+  --plot "$out/peer.png" | tee "$out/peer_forward.txt"
 want demo && timeout "$t" python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
 exit 0
