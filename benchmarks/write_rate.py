@@ -6,7 +6,9 @@ a depth test that every fragment passes and that writes depth (as the geometry p
 
 One JSON line per layout: Gpixel/s (pixels, not bytes: every target of a layout is written
 for each pixel) and the bytes each pixel writes. ``clear_ms``: clearing that layout once.
-The geometry pass's own layout is ``rgba16f x3 + r32f``.
+The geometry pass's own layout is ``rgba16f x3 + r32f``. On Mesa llvmpipe the timer
+queries miss the rasteriser threads (rates come out far above what two cores can do):
+only a GPU's figures mean anything.
 """
 from __future__ import annotations
 
