@@ -180,7 +180,7 @@ class Pipeline:
         self._specs: dict[str, tuple[Target, tuple[int, int]]] = {}
         self._fbos: dict[tuple, moderngl.Framebuffer] = {}
         self._fs_vaos: dict[int, moderngl.VertexArray] = {}
-        self._depth_out: tuple[moderngl.Texture, moderngl.Framebuffer] | None = None
+        self._depth_out: moderngl.Texture | None = None   # readback_depth's target
         self.written: set[str] = set()
         self.in_place: set[str] = set()
         self.running: frozenset[str] = frozenset()   # slots the executing stage writes
@@ -247,9 +247,13 @@ class Pipeline:
         if tex is None:
             return
         self._stencil.discard(tex.glo)
+        self._drop_framebuffers(tex)
+        tex.release()
+
+    def _drop_framebuffers(self, tex: moderngl.Texture) -> None:
+        """Release the cached framebuffers over ``tex`` (before it goes: GL reuses names)."""
         for key in [k for k in self._fbos if tex.glo in k[0] or tex.glo == k[1]]:
             self._fbos.pop(key).release()
-        tex.release()
 
     def framebuffer(self, colors: tuple[moderngl.Texture, ...],
                     depth: moderngl.Texture | None) -> moderngl.Framebuffer:
@@ -279,25 +283,23 @@ class Pipeline:
     def readback_depth(self) -> moderngl.Texture:
         """This frame's ``depth`` with inf where nothing was hit (``Frame.depth``), made by
         one full-screen pass into a target of its own."""
-        src = self.textures["depth"]
-        if self._depth_out is None or self._depth_out[0].size != src.size:
+        src, tex = self.textures["depth"], self._depth_out
+        if tex is None or tex.size != src.size:
             self._release_depth_out()
-            tex = self.ctx.texture(src.size, 1, dtype="f4")
-            self._depth_out = (tex, self.ctx.framebuffer([tex]))
-        tex, fbo = self._depth_out
+            tex = self._depth_out = self.ctx.texture(src.size, 1, dtype="f4")
         bound = self.ctx.fbo
         prog = self.programs.get("fullscreen.vert", "readback/depth.frag")
         src.use(0)
         prog["s_depth"].value = 0
-        fbo.use()
+        self.framebuffer((tex,), None).use()   # the cached one the readback reads through too
         self.fullscreen_vao(prog).render(moderngl.TRIANGLES, vertices=3)
         bound.use()
         return tex
 
     def _release_depth_out(self) -> None:
         if self._depth_out is not None:
-            for obj in reversed(self._depth_out):
-                obj.release()
+            self._drop_framebuffers(self._depth_out)
+            self._depth_out.release()
             self._depth_out = None
 
     @property
@@ -315,7 +317,7 @@ class Pipeline:
         """GPU bytes held: targets, scene buffers and stage-owned resources."""
         held = self.target_bytes + self.gpu_scene.nbytes + sum(s.nbytes for s in self.stages)
         if self._depth_out is not None:
-            held += 4 * self._depth_out[0].width * self._depth_out[0].height
+            held += 4 * self._depth_out.width * self._depth_out.height
         return held
 
     def run(self, scene: Scene, settings: Settings, view: View,
