@@ -66,6 +66,7 @@ class TransparentStage(Stage):
         # Each light's TEXELS * 4 floats once, then every (item, light) pair whose bounding
         # spheres meet, in item order and light order within an item (numpy, not a loop
         # over pairs: 65 parts x 1,024 lights cost ~0.9 s a frame in Python).
+        centres = np.array([l.position for l in lights], np.float64).reshape(-1, 3)
         table = np.zeros((len(lights), TEXELS * 4), np.float64)
         reach = np.zeros(len(lights))
         shadowed_out = np.zeros(len(lights), bool)
@@ -75,11 +76,10 @@ class TransparentStage(Stage):
             reach[i] = max(l.radii)
             layer = layers.get(id(l), -1) if l.shadows else -1
             shadowed_out[i] = l.shadows and layer < 0
-            table[i] = [*(np.asarray(l.position, np.float64) - eye), reach[i], *to_unit[0], 0,
+            table[i] = [*(centres[i] - eye), reach[i], *to_unit[0], 0,
                         *to_unit[1], 0, *to_unit[2], 0, *(np.asarray(l.color) * l.intensity), layer]
         near = np.zeros((len(items), len(lights)), bool)
         if lights and items:
-            centres = np.array([l.position for l in lights], np.float64)
             spheres = np.array([item.sphere for item in items], np.float64)
             step = max(1, 1_000_000 // len(lights))      # bounds the distance array's size
             for a in range(0, len(items), step):
