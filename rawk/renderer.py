@@ -178,18 +178,21 @@ class Renderer:
     def draw(self, scene: Scene, camera: Camera | None = None) -> dict[str, Any]:
         """Render into the pipeline's targets without reading back (the viewer's path).
         GPU times in the stats are those of a frame a few frames old."""
-        return self._draw(scene, camera, None)
+        stats = self._draw(scene, camera, None)
+        stats.update(gpu_ms=dict(self.pipeline.timers.last), gpu_bytes=self.gpu_bytes)
+        return stats
 
     def _draw(self, scene: Scene, camera: Camera | None, keep) -> dict[str, Any]:
-        """``draw``, keeping only the slots in ``keep`` after the frame (None: all)."""
+        """``draw`` keeping only the slots in ``keep`` after the frame (None: all), its
+        stats without ``gpu_ms`` and ``gpu_bytes``: each caller knows when they are final."""
         t0 = time.perf_counter()
         settings = self.effective_settings(scene)
         view = self.view(scene, camera)
         stages = self.pipeline.run(scene, settings, view, keep=keep)
         return {**self.pipeline.stats, "stages": stages, "cpu_ms": (time.perf_counter() - t0) * 1e3,
-                "gpu_ms": dict(self.pipeline.timers.last), "settings": settings.as_dict(),
+                "settings": settings.as_dict(),
                 "renderer": self.ctx.info["GL_RENDERER"], "lights": self.pipeline.gpu_scene.light_count,
-                "gpu_bytes": self.gpu_bytes, "targets": sorted(self.pipeline.textures)}
+                "targets": sorted(self.pipeline.textures)}
 
     @property
     def gpu_bytes(self) -> int:
