@@ -37,7 +37,7 @@ from typing import Any, NoReturn
 
 from tqdm import tqdm
 
-from .errors import ContextError, RawkError, SceneError, SettingsError
+from .errors import ContextError, RawkError, SceneError, SettingsError, install_hint
 from .outputs import write_all
 from .renderer import OUTPUTS as FRAME_OUTPUTS, Frame, Renderer
 from .scene import Camera, FieldError, Scene, _JsonObject
@@ -485,7 +485,7 @@ def _ray(jobs: list[Job], out_dir: Path | None, workers: int | None,
     try:
         import ray
     except ImportError:
-        raise RawkError("the Ray back end needs Ray: pip install 'rawk[ray]'") from None
+        raise RawkError(f"the Ray back end needs Ray: {install_hint('ray')}") from None
     started = not ray.is_initialized()
     if started:
         ray.init(address=None if address is True else address, log_to_driver=False)

@@ -182,8 +182,8 @@ def plot(rows: list[dict[str, Any]], path: str) -> None:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        from .errors import RawkError
-        raise RawkError("--plot needs matplotlib: pip install 'rawk[plot]'") from None
+        from .errors import RawkError, install_hint
+        raise RawkError(f"--plot needs matplotlib: {install_hint('plot')}") from None
     front = pareto(rows)
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
     xs, ys = [r["gpu_ms"] for r in rows], [max(r["rmse"], 1e-9) for r in rows]

@@ -4,6 +4,14 @@ Every error a user can cause is one of these, with a message that names the file
 JSON path or the object, and what was expected.
 """
 
+# The name rawk is installed under ("rawk" on the package index is an unrelated project).
+DISTRIBUTION = "rawk-render"
+
+
+def install_hint(extra: str) -> str:
+    """The pip command that installs an optional extra of this distribution."""
+    return f"pip install '{DISTRIBUTION}[{extra}]'"
+
 
 class RawkError(Exception):
     """Base class of every error rawk raises on purpose."""

@@ -562,6 +562,8 @@ def primitive(kind: str, **params) -> Geometry:
             raise SceneError(f"{kind}: unknown parameter {name!r}"
                              f"{_scene._suggest(name, PRIMITIVES[kind])}; expected one of "
                              f"{', '.join(PRIMITIVES[kind])}")
+    # Vertices are float32 on the GPU: a larger size would leave no finite vertex.
+    size = _scene._number(0.0, float(np.finfo(np.float32).max), lo_open=True)
     values = {}
     for name in PRIMITIVES[kind]:
         value = params.get(name, _SEGMENTS[kind] if name == "segments" else _DEFAULTS.get(name))
@@ -569,9 +571,9 @@ def primitive(kind: str, **params) -> Geometry:
             if name == "segments":
                 values[name] = _segments(value)
             elif name in ("size", "extents"):
-                values[name] = _scene._vector(len(_DEFAULTS[name]), _scene._positive)(value)
+                values[name] = _scene._vector(len(_DEFAULTS[name]), size)(value)
             else:
-                values[name] = _scene._positive(value)
+                values[name] = size(value)
         except _scene._Invalid as e:
             raise _scene.FieldError(kind, name, e.what, e.suffix) from None
     if kind == "capsule" and values["height"] < 2.0 * values["radius"]:

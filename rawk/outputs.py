@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from .errors import RawkError
+from .errors import RawkError, install_hint
 
 
 def encode(path: Path, array: np.ndarray) -> bytes:
@@ -30,9 +30,10 @@ def encode(path: Path, array: np.ndarray) -> bytes:
 def require_exr() -> None:
     """Fail before rendering when an .exr output cannot be written."""
     try:
-        import OpenEXR  # noqa: F401
-    except ImportError:
-        raise RawkError("writing .exr needs OpenEXR: pip install 'rawk[exr]'") from None
+        import OpenEXR
+        OpenEXR.File  # 3.2 and older lack the File API
+    except (ImportError, AttributeError):
+        raise RawkError(f"writing .exr needs OpenEXR 3.3 or newer: {install_hint('exr')}") from None
 
 
 def _encode_exr(array: np.ndarray) -> bytes:

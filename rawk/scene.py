@@ -821,11 +821,15 @@ class _Loader:
         return value
 
     def build(self, make: Callable[..., Any], path: str, **kwargs: Any) -> Any:
-        """Call a constructor, mapping its FieldErrors to JSON paths under `path`."""
+        """Call a constructor, mapping its errors to JSON paths: a FieldError to its field
+        under `path`, any other SceneError (a mesh left with no valid triangles, say) to
+        `path` itself, so every error of a file names the file and where in it."""
         try:
             return make(**kwargs)
         except FieldError as e:
             self.fail(f"{path}.{e.field}{e.suffix}", e.what)
+        except SceneError as e:
+            self.fail(path, str(e))
 
     def check(self, validator: Callable[[Any], Any], value: Any, path: str) -> Any:
         try:

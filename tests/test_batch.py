@@ -81,7 +81,7 @@ def reference(jobs_file, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def ray_cluster():
-    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'rawk[ray]')")
+    ray = pytest.importorskip("ray", reason="Ray is not installed (pip install 'rawk-render[ray]')")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()

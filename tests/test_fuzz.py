@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 
-from hypothesis import HealthCheck, given, seed, settings
+from hypothesis import HealthCheck, example, given, seed, settings
 from hypothesis import strategies as st
 
 import rawk
@@ -53,6 +53,9 @@ def plausible_scene():
 @seed(20261212)
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.one_of(values, plausible_scene()))
+# Found by the search when other test modules were imported first (Hypothesis draws constants
+# from loaded modules, so what it tries depends on collection): kept so every run checks it.
+@example({"rawk_scene": 1, "meshes": [{"primitive": "sphere", "radius": 5.2e38}]})
 def test_scene_loader_loads_or_raises_scene_error(data):
     try:
         scene = rawk.Scene.from_dict(data, source="fuzz.json")

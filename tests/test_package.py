@@ -19,7 +19,7 @@ def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("dist")
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
                     "-q", "-w", str(out), str(ROOT)], check=True)
-    (path,) = out.glob("rawk-*.whl")
+    (path,) = out.glob("rawk_render-*.whl")
     return path
 
 

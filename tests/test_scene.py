@@ -409,10 +409,10 @@ def test_capsule_is_sphere_swept_along_y():
 
 
 @pytest.mark.parametrize("kind, params, message", [
-    ("sphere", dict(radius=0), r"sphere\.radius: expected a finite number > 0, got 0"),
-    ("plane", dict(size=[1, -1]), r"plane\.size\[1\]: expected a finite number > 0, got -1"),
+    ("sphere", dict(radius=0), r"sphere\.radius: expected a number in \(0, 3\.40282e\+38\], got 0"),
+    ("plane", dict(size=[1, -1]), r"plane\.size\[1\]: expected a number in \(0, 3\.40282e\+38\], got -1"),
     ("box", dict(extents=[1, 1, math.nan]), r"box\.extents\[2\]: .*got NaN"),
-    ("cylinder", dict(height=math.inf), r"cylinder\.height: expected a finite number > 0"),
+    ("cylinder", dict(height=math.inf), r"cylinder\.height: expected a number in \(0, 3\.40282e\+38\]"),
     ("capsule", dict(radius=1, height=1), r"capsule\.height: expected a number >= 2 \* radius"),
     ("sphere", dict(segments=2), r"sphere\.segments: expected an integer in \[3, 1024\]"),
     ("sphere", dict(size=1), r"sphere: unknown parameter 'size'"),
@@ -731,9 +731,9 @@ IDENTITY = np.eye(4).tolist()
      "$.meshes[0].primitive: expected one of 'plane', 'box', 'sphere', 'cylinder', 'capsule', "
      'got "cube"'),
     (scene_with(meshes=[{"primitive": "box"}, {"primitive": "sphere", "radius": -0.5}]),
-     "$.meshes[1].radius: expected a finite number > 0, got -0.5"),
+     "$.meshes[1].radius: expected a number in (0, 3.40282e+38], got -0.5"),
     (scene_with(meshes=[{"primitive": "plane", "size": [1, 0]}]),
-     "$.meshes[0].size[1]: expected a finite number > 0, got 0"),
+     "$.meshes[0].size[1]: expected a number in (0, 3.40282e+38], got 0"),
     (scene_with(meshes=[{"primitive": "sphere", "extents": [1, 1, 1]}]),
      "$.meshes[0].extents: unknown key for a sphere ('extents' is a parameter of box); "
      "expected one of 'radius', 'segments'"),
