@@ -34,6 +34,7 @@ from typing import Protocol
 import numpy as np
 import trimesh
 
+from . import model
 from .errors import ContextError
 from .renderer import Frame
 from .scene import Camera, Light, Material, Scene
@@ -306,6 +307,7 @@ class _Surface:
     points: np.ndarray      # (P, 3)
     normals: np.ndarray     # (P, 3) unit, facing the viewer's side of the surface
     views: np.ndarray       # (P, 3) unit, towards the eye
+    eye_distance: np.ndarray  # (P,)
     albedo: np.ndarray      # (P, 3)
     specular: np.ndarray    # (P, 3)
     power: np.ndarray       # (P,)
@@ -316,7 +318,8 @@ class _Surface:
         w = np.stack([1.0 - u - v, u, v], axis=1)[:, :, None]     # corner weights
 
         views = eye - points
-        views /= np.linalg.norm(views, axis=1, keepdims=True)
+        eye_distance = np.linalg.norm(views, axis=1)
+        views /= eye_distance[:, None]
         # The outward face normal, as the winding and the mirroring define it.
         face = np.cross(tris.e1[k], tris.e2[k]) * tris.facing[k, None]
         face /= np.linalg.norm(face, axis=1, keepdims=True)
@@ -341,7 +344,7 @@ class _Surface:
                 albedo[sel] *= _sample(material.texture, (tris.texcoords[k[sel]] * w[sel]).sum(1))
             specular[sel] = material.specular_rgb
             power[sel] = material.specular_power
-        return cls(points, n, views, albedo, specular, power)
+        return cls(points, n, views, eye_distance, albedo, specular, power)
 
     def subset(self, sel: np.ndarray) -> _Surface:
         return _Surface(*(getattr(self, f.name)[sel] for f in dataclasses.fields(self)))
@@ -373,9 +376,9 @@ def _light_sums(s: _Surface, lights: _Lights, caster: _Caster,
         to_light = lights.centre[li] - s.points[p]
         dist = np.linalg.norm(to_light, axis=1, keepdims=True)
         n = s.normals[p]
-        # A receiver exactly at the centre has no light direction: lit head-on, as on the GPU.
+        # At (or a hair from) the centre the light has no direction: lit head-on, as on the GPU.
         with np.errstate(invalid="ignore", divide="ignore"):
-            l = np.where(dist > 0, to_light / dist, n)
+            l = np.where(dist <= model.HEAD_ON * s.eye_distance[p, None], n, to_light / dist)
         n_dot_l = np.einsum("ij,ij->i", n, l)
         lit = n_dot_l > 0
         li, p, att, n_dot_l, l, n, dist = (a[lit] for a in (li, p, att, n_dot_l, l, n, dist))

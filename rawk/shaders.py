@@ -17,6 +17,7 @@ from typing import Mapping
 
 import moderngl
 
+from . import model
 from .errors import ContextError
 
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.M)
@@ -52,7 +53,7 @@ def assemble(name: str, defines: Mapping[str, object]) -> tuple[str, list[str]]:
     """Source text of ``glsl/<name>`` and the list of files its ``#line`` numbers index."""
     files: list[str] = []
     out = ["#version 330 core"]
-    out += [f"#define {k} {_define_value(v)}" for k, v in sorted(defines.items())]
+    out += [f"#define {k} {_define_value(v)}" for k, v in sorted({**model.GLSL, **defines}.items())]
 
     def emit(fname: str) -> None:
         index = len(files)

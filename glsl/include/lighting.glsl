@@ -25,9 +25,9 @@ bool light_terms(vec3 p, vec3 n, float power, vec3 c, mat3 to_unit, out LightTer
     if (!(d2 < 1.0)) return false;          // also rejects NaN
     float att = (1.0 - d2) * (1.0 - d2);
     vec3 to_light = c - p;
+    // At (or some ulps from) the centre the light has no direction: lit head-on (model.py).
     float dist = length(to_light);
-    // A receiver exactly at the centre has no light direction; treat it as lit head-on.
-    vec3 l = dist > 0.0 ? to_light / dist : n;
+    vec3 l = dist > HEAD_ON * length(p) ? to_light / dist : n;
     float n_dot_l = dot(n, l);
     if (!(n_dot_l > 0.0)) return false;
     vec3 h = l + normalize(-p);              // p is never the eye: depth > 0
