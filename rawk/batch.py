@@ -46,7 +46,20 @@ from .settings import Settings, validate_overrides
 __all__ = ["MANIFEST", "FrameResult", "Job", "read_jobs", "render_many"]
 
 MANIFEST = "manifest.jsonl"
-JOB_KEYS = ("scene", "out", "hdr", "depth", "camera", "settings", "width", "height")
+# Each key of a job line and what it means (docs/scene-format.md is generated from this).
+JOB_KEYS = {
+    "scene": "A scene file, relative to the jobs file, or an inline scene object (its mesh "
+             "and texture paths relative to the jobs file's folder).",
+    "out": "PNG file for the display colour, relative to the output folder (`--out`).",
+    "hdr": "File for the linear HDR radiance (H × W × 3 float32), relative to the output folder.",
+    "depth": "File for the linear view depth (H × W float32, inf where nothing is hit), "
+             "relative to the output folder.",
+    "camera": "Camera keys replacing those of the scene's camera (or of the framed one).",
+    "settings": "Setting overrides over the batch's (`--preset`, `--set`), which are over the "
+                "scene file's `settings`.",
+    "width": "Frame width in pixels.",
+    "height": "Frame height in pixels.",
+}
 # Output key -> the Frame array it holds and the file types that can hold it.
 OUTPUTS = {"out": ("color", (".png",)), "hdr": ("hdr", (".npy", ".exr")),
            "depth": ("depth", (".npy", ".exr"))}

@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import itertools
 import json
-import numbers
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -546,6 +545,26 @@ _DEFAULTS = {"size": (1.0, 1.0), "extents": (1.0, 1.0, 1.0), "radius": 0.5, "hei
 _SEGMENTS = {"sphere": 40, "cylinder": 48, "capsule": 40}
 
 
+@functools.cache
+def primitive_fields() -> dict[str, "_scene._Field"]:
+    """Each primitive parameter's validator and documentation (built on first use, as
+    rawk.scene imports this module); docs/scene-format.md is generated from them."""
+    # Vertices are float32 on the GPU: a larger size would leave no finite vertex.
+    size = _scene._number(0.0, float(np.finfo(np.float32).max), lo_open=True)
+    field = _scene._Field
+    return {
+        "size": field(_scene._vector(2, size), "[x, z] side lengths of the plane, which lies "
+                      "in y = 0 facing +y.", "m"),
+        "extents": field(_scene._vector(3, size), "[x, y, z] side lengths of the box.", "m"),
+        "radius": field(size, "Radius (of the sphere, or of the cylinder or capsule around "
+                        "the y axis).", "m"),
+        "height": field(size, "Length along y, end to end (a capsule's includes its two "
+                        "hemispheres, so it is at least 2 × radius).", "m"),
+        "segments": field(_scene._integer(3, 1024), "Facets around the y axis (a sphere has "
+                          "half as many rings)."),
+    }
+
+
 def primitive(kind: str, **params) -> Geometry:
     """A built-in shape centred at the origin (plane in y = 0; cylinder and capsule along y).
 
@@ -562,18 +581,12 @@ def primitive(kind: str, **params) -> Geometry:
             raise SceneError(f"{kind}: unknown parameter {name!r}"
                              f"{_scene._suggest(name, PRIMITIVES[kind])}; expected one of "
                              f"{', '.join(PRIMITIVES[kind])}")
-    # Vertices are float32 on the GPU: a larger size would leave no finite vertex.
-    size = _scene._number(0.0, float(np.finfo(np.float32).max), lo_open=True)
+    checks = primitive_fields()
     values = {}
     for name in PRIMITIVES[kind]:
         value = params.get(name, _SEGMENTS[kind] if name == "segments" else _DEFAULTS.get(name))
         try:
-            if name == "segments":
-                values[name] = _segments(value)
-            elif name in ("size", "extents"):
-                values[name] = _scene._vector(len(_DEFAULTS[name]), size)(value)
-            else:
-                values[name] = size(value)
+            values[name] = checks[name](value)
         except _scene._Invalid as e:
             raise _scene.FieldError(kind, name, e.what, e.suffix) from None
     if kind == "capsule" and values["height"] < 2.0 * values["radius"]:
@@ -581,13 +594,6 @@ def primitive(kind: str, **params) -> Geometry:
                                 f"({2.0 * values['radius']:g}; height is end to end), "
                                 f"got {values['height']:g}")
     return _build(kind, tuple(values.items()))
-
-
-def _segments(value) -> int:
-    if (isinstance(value, bool) or not isinstance(value, numbers.Integral)
-            or not 3 <= value <= 1024):
-        raise _scene._Invalid(f"expected an integer in [3, 1024], got {_scene._show(value)}")
-    return int(value)
 
 
 @functools.lru_cache(maxsize=256)  # Geometry is immutable, so equal primitives can share

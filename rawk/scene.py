@@ -8,6 +8,7 @@ last frame by comparing integers.
 from __future__ import annotations
 
 import difflib
+import inspect
 import itertools
 import json
 import math
@@ -116,6 +117,22 @@ def _number(lo: float | None = None, hi: float | None = None, *,
         return x
 
     check.desc = desc
+    check.schema = {"type": "number",
+                    **({} if lo is None else {"exclusiveMinimum" if lo_open else "minimum": lo}),
+                    **({} if hi is None else {"exclusiveMaximum" if hi_open else "maximum": hi})}
+    return check
+
+
+def _integer(lo: int, hi: int) -> Callable[[Any], int]:
+    """A validator for one integer in [lo, hi] (a JSON number with a fraction is refused)."""
+
+    def check(value: Any) -> int:
+        if (isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral)
+                or not lo <= value <= hi):
+            raise _Invalid(f"expected an integer in [{lo}, {hi}], got {_show(value)}")
+        return int(value)
+
+    check.schema = {"type": "integer", "minimum": lo, "maximum": hi}
     return check
 
 
@@ -141,6 +158,7 @@ def _vector(n: int, element: Callable[[Any], float] = _finite) -> Callable[[Any]
                 raise _Invalid(e.what, f"[{i}]") from None
         return tuple(out)
 
+    check.schema = {"type": "array", "items": element.schema, "minItems": n, "maxItems": n}
     return check
 
 
@@ -156,6 +174,10 @@ def _string(value: Any) -> str:
     return value
 
 
+_boolean.schema = {"type": "boolean"}
+_string.schema = {"type": "string"}
+
+
 def _choice(*options: str) -> Callable[[Any], str]:
     def check(value: Any) -> str:
         if value not in options:
@@ -164,6 +186,7 @@ def _choice(*options: str) -> Callable[[Any], str]:
             raise _Invalid(f"expected one of {listed}, got {_show(value)}{hint}")
         return value
 
+    check.schema = {"enum": list(options)}
     return check
 
 
@@ -198,6 +221,12 @@ def _matrix4(value: Any) -> np.ndarray:
     return m
 
 
+# Singularity is beyond a schema; the last row is exact there (the loader allows 1e-9).
+_matrix4.schema = {"type": "array", "minItems": 4,
+                   "prefixItems": [_vector(4).schema] * 3 + [{"const": [0, 0, 0, 1]}],
+                   "items": False}
+
+
 def _texture(value: Any) -> np.ndarray | None:
     """None, or an H×W×4 uint8 RGBA array (sRGB-encoded, row 0 = top), read-only."""
     if value is None:
@@ -221,6 +250,48 @@ def _texture(value: Any) -> np.ndarray | None:
     out = np.ascontiguousarray(np.concatenate([rgb, a], axis=2))
     out.setflags(write=False)
     return out
+
+
+class _Field:
+    """A field's validator and its user documentation.
+
+    docs/scene-format.md and the JSON Schemas in rawk/schemas are generated from these
+    (see rawk.scene_format), so a field is described where it is validated. ``file`` is
+    the key's JSON Schema in scene files where that differs from the validator's (a
+    texture is a path there), or False for a field scene files do not have; ``default``
+    says what a file that leaves the key out gets, where that is not the constructor's
+    default.
+    """
+
+    __slots__ = ("check", "doc", "unit", "file", "default")
+
+    def __init__(self, check: Callable[[Any], Any], doc: str, unit: str = "", *,
+                 file: dict | bool | None = None, default: str | None = None):
+        self.check, self.doc, self.unit, self.file, self.default = check, doc, unit, file, default
+
+    def __call__(self, value: Any) -> Any:
+        return self.check(value)
+
+    @property
+    def schema(self) -> dict:
+        """The key's JSON Schema in scene files (shared dicts: copy before changing)."""
+        if self.file is not None:
+            return self.file
+        try:
+            return self.check.schema
+        except AttributeError:
+            raise TypeError(f"validator {self.check.__name__} has no JSON Schema: give it a "
+                            "'schema' attribute or pass file=... to its _Field") from None
+
+
+def _file_keys(cls: type, exclude: tuple[str, ...] = ()) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(required, optional) scene-file keys of a class's fields, in its constructor's
+    order: a parameter without a default is required."""
+    params = inspect.signature(cls.__init__).parameters
+    keys = [k for k in params if k in cls._fields and k not in exclude
+            and getattr(cls._fields[k], "file", None) is not False]
+    return (tuple(k for k in keys if params[k].default is inspect.Parameter.empty),
+            tuple(k for k in keys if params[k].default is not inspect.Parameter.empty))
 
 
 # --------------------------------------------------------------------------- base
@@ -292,20 +363,37 @@ def euler_matrix(degrees_xyz=(0.0, 0.0, 0.0)) -> np.ndarray:
     return z @ y @ x
 
 
+def _scale(value: Any) -> Vec3:
+    s = (_finite(value),) * 3 if isinstance(value, numbers.Real) else _vector(3)(value)
+    if 0.0 in s:
+        raise _Invalid(f"expected a non-zero scale, got {_show(value)}")
+    return s
+
+
+_non_zero = {"type": "number", "not": {"const": 0}}
+_scale.schema = {"anyOf": [_non_zero, {"type": "array", "items": _non_zero,
+                                       "minItems": 3, "maxItems": 3}]}
+
+# The parameters of transform_matrix, which are a scene file's "transform" keys.
+_TRANSFORM_FIELDS = {
+    "translation": _Field(_vector(3), "Where the mesh's origin goes.", "m"),
+    "rotation": _Field(_vector(3), "Euler angles about x, then y, then z (fixed axes).",
+                       "degrees"),
+    "scale": _Field(_scale, "Uniform scale, or [x, y, z] along the mesh's own axes; a "
+                    "negative factor mirrors."),
+}
+
+
 def transform_matrix(translation=(0.0, 0.0, 0.0), rotation=(0.0, 0.0, 0.0),
                      scale: float | Any = 1.0) -> np.ndarray:
     """The 4×4 matrix T @ R @ S: scale, then rotate (Euler degrees, X then Y then Z), then move."""
-    try:
-        field = "translation"
-        t = _vector(3)(translation)
-        field = "rotation"
-        r = _vector(3)(rotation)
-        field = "scale"
-        s = (_finite(scale),) * 3 if isinstance(scale, numbers.Real) else _vector(3)(scale)
-        if 0.0 in s:
-            raise _Invalid(f"expected a non-zero scale, got {_show(scale)}")
-    except _Invalid as e:
-        raise FieldError("transform", field, e.what, e.suffix) from None
+    values = {}
+    for field, value in (("translation", translation), ("rotation", rotation), ("scale", scale)):
+        try:
+            values[field] = _TRANSFORM_FIELDS[field](value)
+        except _Invalid as e:
+            raise FieldError("transform", field, e.what, e.suffix) from None
+    t, r, s = values["translation"], values["rotation"], values["scale"]
     m = np.eye(4)
     m[:3, :3] = euler_matrix(r) * np.asarray(s)  # R @ diag(s) scales the columns
     m[:3, 3] = t
@@ -319,12 +407,15 @@ class Camera(Versioned):
     """A perspective camera: standard OpenGL look-at and perspective, fov_y vertical in degrees."""
 
     _fields = {
-        "position": _vector(3),
-        "target": _vector(3),
-        "up": _vector(3),
-        "fov_y": _number(0.0, 180.0, lo_open=True, hi_open=True),
-        "near": _positive,
-        "far": _positive,
+        "position": _Field(_vector(3), "The eye point.", "m"),
+        "target": _Field(_vector(3), "The point looked at; not `position`.", "m"),
+        "up": _Field(_vector(3), "The direction that is up in the picture; any length, not "
+                     "parallel to `target` − `position`."),
+        "fov_y": _Field(_number(0.0, 180.0, lo_open=True, hi_open=True),
+                        "Vertical field of view; the horizontal one follows from the frame's "
+                        "aspect ratio.", "degrees"),
+        "near": _Field(_positive, "Distance to the near clipping plane.", "m"),
+        "far": _Field(_positive, "Distance to the far clipping plane; more than `near`.", "m"),
     }
     position: Vec3
     target: Vec3
@@ -393,6 +484,9 @@ def _specular(value: Any) -> float | Vec3:
     raise _Invalid(f"expected a number >= 0 or a list of 3 numbers >= 0, got {_show(value)}")
 
 
+_specular.schema = {"anyOf": [_non_negative.schema, _vector(3, _non_negative).schema]}
+
+
 class Material(Versioned):
     """Surface parameters of the shading model.
 
@@ -403,13 +497,23 @@ class Material(Versioned):
     """
 
     _fields = {
-        "albedo": _vector(3, _non_negative),
-        "specular": _specular,
-        "specular_power": _non_negative,
-        "kind": _choice("opaque", "skin", "transparent"),
-        "opacity": _number(0.0, 1.0),
-        "texture": _texture,
-        "name": _string,
+        "albedo": _Field(_vector(3, _non_negative), "Diffuse reflectance, times the texture "
+                         "and the mesh's vertex colours.", "linear RGB"),
+        "specular": _Field(_specular, "Specular reflectance: one number (grey) or a colour.",
+                           "linear RGB"),
+        "specular_power": _Field(_non_negative, "Exponent of the Blinn-Phong highlight: "
+                                 "larger is smaller and sharper."),
+        "kind": _Field(_choice("opaque", "skin", "transparent"),
+                       "`opaque`; `skin`: opaque, with screen-space subsurface scattering "
+                       "(the `sss.*` settings); `transparent`: blended over what is behind it "
+                       "with `opacity` (the `transparency` setting)."),
+        "opacity": _Field(_number(0.0, 1.0), "Coverage of a `transparent` material (1 hides "
+                          "what is behind); other kinds ignore it."),
+        "texture": _Field(_texture, "Image file multiplying `albedo` (decoded from sRGB; "
+                          "alpha ignored), relative to the scene file; any format Pillow "
+                          "reads.", file={"type": "string"}, default="none"),
+        # A scene file names a material by its key in "materials".
+        "name": _Field(_string, "The material's name.", file=False),
     }
     albedo: Vec3
     specular: float | Vec3
@@ -450,17 +554,19 @@ class Light(Versioned):
 
 
 _LIGHT_FIELDS = {
-    "position": _vector(3),
-    "color": _vector(3, _non_negative),
-    "intensity": _non_negative,
-    "shadows": _boolean,
+    "position": _Field(_vector(3), "Centre of the light's volume.", "m"),
+    "color": _Field(_vector(3, _non_negative), "Colour of the light.", "linear RGB"),
+    "intensity": _Field(_non_negative, "Factor on `color` (see Shading model)."),
+    "shadows": _Field(_boolean, "Whether the light casts shadows (a cube shadow map; the "
+                      "`shadow.*` settings)."),
 }
 
 
 class PointLight(Light):
     """A spherical light volume of ``radius``: attenuation reaches zero at the sphere."""
 
-    _fields = {**_LIGHT_FIELDS, "radius": _positive}
+    _fields = {**_LIGHT_FIELDS, "radius": _Field(_positive, "Radius of the light's sphere: "
+                                                 "its light fades to zero there.", "m")}
     radius: float
 
     def __init__(self, position, color=(1.0, 1.0, 1.0), intensity: float = 1.0,
@@ -479,7 +585,13 @@ class PointLight(Light):
 class EllipsoidLight(Light):
     """An ellipsoidal light volume: ``radii`` along its local axes, turned by Euler ``rotation``."""
 
-    _fields = {**_LIGHT_FIELDS, "radii": _vector(3, _positive), "rotation": _vector(3)}
+    _fields = {
+        **_LIGHT_FIELDS,
+        "radii": _Field(_vector(3, _positive), "Semi-axes of the ellipsoid along its own x, y "
+                        "and z axes: its light fades to zero at its surface.", "m"),
+        "rotation": _Field(_vector(3), "Euler angles of the ellipsoid's axes, about x, then y, "
+                           "then z (fixed axes).", "degrees"),
+    }
     radii: Vec3
     rotation: Vec3
 
@@ -509,10 +621,18 @@ class MeshInstance(Versioned):
     """
 
     _fields = {
-        "transform": _matrix4,
-        "material": _material_or_none,
-        "dynamic": _boolean,
-        "name": _string,
+        "transform": _Field(_matrix4, "Placement of the mesh in the world (see Transform).",
+                            file={"$ref": "#/$defs/transform"}, default="identity"),
+        "material": _Field(_material_or_none, "The name of a material in `materials`, or a "
+                           "material object; replaces the material of every part.",
+                           file={"anyOf": [{"type": "string"}, {"$ref": "#/$defs/material"}]},
+                           default="a primitive: the default material (every material key at "
+                                   "its default); a model file: its own materials"),
+        "dynamic": _Field(_boolean, "Marks a mesh the application moves; kept on the "
+                          "MeshInstance, rendering does not depend on it."),
+        "name": _Field(_string, "The mesh's name in statistics and messages.",
+                       default="the primitive's name, or the model file's name without "
+                               "its extension"),
     }
     transform: np.ndarray
     material: Material | None
@@ -594,10 +714,15 @@ class Scene(Versioned):
     """
 
     _fields = {
-        "camera": _camera_or_none,
-        "ambient": _vector(3, _non_negative),
-        "background": _vector(3, _non_negative),
-        "settings": _settings_field,
+        "camera": _Field(_camera_or_none, "The camera that renders the scene.",
+                         file={"$ref": "#/$defs/camera"},
+                         default="framed to fit the meshes (see Camera)"),
+        "ambient": _Field(_vector(3, _non_negative), "Light reaching every surface from "
+                          "everywhere, times its albedo.", "linear RGB"),
+        "background": _Field(_vector(3, _non_negative), "Radiance where no mesh is hit.",
+                             "linear RGB"),
+        "settings": _Field(_settings_field, "Setting overrides, by dotted key or nested by group.",
+                           file={"$ref": "#/$defs/settings"}, default="{} (the preset's)"),
     }
     camera: Camera | None
     ambient: Vec3
@@ -785,15 +910,15 @@ def _key_path(path: str, key: str) -> str:
     return f"{path}.{key}" if key.isidentifier() else f"{path}[{json.dumps(key)}]"
 
 
-_TOP_KEYS = ("rawk_scene", "camera", "ambient", "background", "materials", "meshes", "lights",
-             "settings")
-_CAMERA_KEYS = ("position", "target", "up", "fov_y", "near", "far")
-_MATERIAL_KEYS = ("albedo", "specular", "specular_power", "kind", "opacity", "texture")
-_MESH_KEYS = ("material", "transform", "dynamic", "name")
-_LIGHT_KEYS = {
-    "point": ("type", "position", "color", "intensity", "radius", "shadows"),
-    "ellipsoid": ("type", "position", "radii", "rotation", "color", "intensity", "shadows"),
-}
+# The keys of each object of a scene file, from the fields of the class it builds (what
+# rawk.scene_format documents); a key listed here has no field behind it.
+_TOP_KEYS = ("rawk_scene",) + _file_keys(Scene)[1] + ("materials", "meshes", "lights")
+_CAMERA_KEYS = _file_keys(Camera)
+_MATERIAL_KEYS = _file_keys(Material)[1]
+_MESH_KEYS = _file_keys(MeshInstance, exclude=("parts",))[1]
+_TRANSFORM_KEYS = tuple(inspect.signature(transform_matrix).parameters)
+_LIGHT_TYPES = {"point": PointLight, "ellipsoid": EllipsoidLight}
+_LIGHT_KEYS = {kind: _file_keys(cls) for kind, cls in _LIGHT_TYPES.items()}
 
 
 class _Loader:
@@ -866,8 +991,7 @@ class _Loader:
 
         camera = None
         if "camera" in top:
-            fields = self.object(top["camera"], "$.camera", required=("position", "target"),
-                                 optional=_CAMERA_KEYS[2:])
+            fields = self.object(top["camera"], "$.camera", *_CAMERA_KEYS)
             camera = self.build(Camera, "$.camera", **fields)
         colours = {k: self.check(_vector(3, _non_negative), top[k], f"$.{k}")
                    for k in ("ambient", "background") if k in top}
@@ -963,8 +1087,7 @@ class _Loader:
                           name=spec.get("name", default_name))
 
     def transform(self, spec: Any, path: str) -> np.ndarray:
-        parts = ("translation", "rotation", "scale")
-        fields = self.object(spec, path, optional=parts + ("matrix",))
+        fields = self.object(spec, path, optional=_TRANSFORM_KEYS + ("matrix",))
         if "matrix" not in fields:
             return self.build(transform_matrix, path, **fields)
         if len(fields) > 1:
@@ -977,8 +1100,8 @@ class _Loader:
             self.fail(path, f"expected an object, got {_show(spec)}")
         if "type" not in spec:
             self.fail(path, "missing required key 'type' (expected 'point' or 'ellipsoid')")
-        kind = self.check(_choice(*_LIGHT_KEYS), spec["type"], f"{path}.type")
-        fields = dict(self.object(spec, path, required=("type", "position"),
-                                  optional=_LIGHT_KEYS[kind][2:]))
+        kind = self.check(_choice(*_LIGHT_TYPES), spec["type"], f"{path}.type")
+        required, optional = _LIGHT_KEYS[kind]
+        fields = dict(self.object(spec, path, required=("type",) + required, optional=optional))
         del fields["type"]
-        return self.build(PointLight if kind == "point" else EllipsoidLight, path, **fields)
+        return self.build(_LIGHT_TYPES[kind], path, **fields)

@@ -1,0 +1,451 @@
+"""The reference of scene files and job files, generated from the loader's own metadata.
+
+The tables of ``docs/scene-format.md`` and the JSON Schemas (draft 2020-12) in
+``rawk/schemas/`` are built here from what the loader validates with: the ``_Field``
+descriptions of each class's fields, the defaults of its constructor, the primitives'
+parameters (:func:`rawk.meshes.primitive_fields`), the settings metadata
+(:func:`rawk.settings.options`) and the job keys of :mod:`rawk.batch`. After changing any
+of those, regenerate both (a test fails until they match)::
+
+    python -m rawk.scene_format
+
+A schema checks each value on its own; what relates values (``far`` > ``near``, a
+capsule's ``height`` >= 2 × ``radius``, a material name that exists, a file that can be
+read, an invertible matrix, no two jobs writing one file, a primitive so small that its
+triangles have no area in float32) only the loader checks.
+"""
+from __future__ import annotations
+
+import copy
+import inspect
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from rawk import batch, meshes, scene
+from rawk.scene import Camera, Material, MeshInstance, Scene
+from rawk.settings import Settings, options
+
+__all__ = ["DOC", "SCHEMA_DIR", "job_schema", "render_doc", "scene_schema", "tables", "write"]
+
+DIALECT = "https://json-schema.org/draft/2020-12/schema"
+SCHEMA_DIR = Path(__file__).resolve().parent / "schemas"
+# The reference lives in the repository, not in the installed package.
+DOC = Path(__file__).resolve().parent.parent / "docs" / "scene-format.md"
+
+# Keys of the scene file that no class field stands behind.
+_FILE_ONLY = {
+    "rawk_scene": ({"const": 1}, "The format version: 1."),
+    "materials": ({"type": "object", "additionalProperties": {"$ref": "#/$defs/material"}},
+                  "Materials by name, for meshes to refer to."),
+    "meshes": ({"type": "array", "items": {"$ref": "#/$defs/mesh"}}, "The meshes, each a primitive or a model file."),
+    "lights": ({"type": "array", "items": {"$ref": "#/$defs/light"}}, "The lights."),
+}
+_FILE_ONLY_DEFAULTS = {"materials": {}, "meshes": [], "lights": []}
+_MESH_SOURCE = {
+    "primitive": ({"enum": list(meshes.PRIMITIVES)}, "A built-in shape; its parameters are in the next table."),
+    "path": ({"type": "string"}, "A model file (glTF, GLB, OBJ, PLY or STL), relative to the "
+                                 "scene file; its parts keep their own materials and node "
+                                 "transforms."),
+}
+_MATRIX_DOC = ("The whole transform as an affine 4 × 4 matrix, rows of column-vector "
+               "math (the translation is the last column); instead of the other keys.")
+_LIGHT_TYPE_DOC = "The kind of light."
+
+# Section anchors of docs/scene-format.md that the type column links to.
+_ANCHORS = {"camera": "camera", "material": "materials", "mesh": "meshes", "light": "lights",
+            "transform": "transform", "settings": "settings", "scene": "scene-files"}
+
+
+class Row(NamedTuple):
+    """One key of one object: what the table shows and the schema holds."""
+    key: str
+    schema: dict
+    required: bool
+    default: Any        # a JSON value, or a str of prose (see ``prose``)
+    prose: bool         # the default is a description, not a value
+    unit: str
+    doc: str
+
+
+# --------------------------------------------------------------------------- rows
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, (tuple, list)):
+        return [_json_value(v) for v in value]
+    return value
+
+
+def _field_rows(fields: dict, signature: inspect.Signature, required_ok: bool = True,
+                exclude: tuple[str, ...] = ()) -> list[Row]:
+    rows = []
+    for key, param in signature.parameters.items():
+        if key in exclude or key not in fields:
+            continue
+        field = fields[key]
+        if not isinstance(field, scene._Field):
+            raise TypeError(f"field {key!r} has no description: declare it as a _Field")
+        if field.file is False:
+            continue
+        required = param.default is inspect.Parameter.empty
+        if field.default is not None:
+            default, prose = field.default, True
+        else:
+            default, prose = (None, False) if required else (_json_value(param.default), False)
+        rows.append(Row(key, field.schema, required and required_ok, default, prose, field.unit,
+                        field.doc))
+    return rows
+
+
+def _class_rows(cls: type, **kwargs) -> list[Row]:
+    return _field_rows(cls._fields, inspect.signature(cls.__init__), **kwargs)
+
+
+def _top_rows() -> list[Row]:
+    fields = {r.key: r for r in _class_rows(Scene)}
+    rows = []
+    for key in scene._TOP_KEYS:
+        if key in fields:
+            rows.append(fields[key])
+        elif key in _FILE_ONLY:
+            schema, doc = _FILE_ONLY[key]
+            default = _FILE_ONLY_DEFAULTS.get(key)
+            rows.append(Row(key, schema, default is None, default, False, "", doc))
+        else:
+            raise KeyError(f"top-level key {key!r} of the loader is not described here")
+    return rows
+
+
+def _primitive_rows() -> list[tuple[Row, tuple[str, ...]]]:
+    """(row, the primitives that take it) of each primitive parameter."""
+    fields, out = meshes.primitive_fields(), []
+    for key in dict.fromkeys(k for ps in meshes.PRIMITIVES.values() for k in ps):
+        kinds = tuple(k for k, ps in meshes.PRIMITIVES.items() if key in ps)
+        field = fields[key]
+        if key == "segments":
+            default = ", ".join(f"{meshes._SEGMENTS[k]} ({k})" for k in kinds)
+            out.append((Row(key, field.schema, False, default, True, field.unit, field.doc), kinds))
+        else:
+            out.append((Row(key, field.schema, False, _json_value(meshes._DEFAULTS[key]), False,
+                            field.unit, field.doc), kinds))
+    return out
+
+
+def _mesh_rows() -> list[Row]:
+    source = [Row(k, s, False, None, False, "", d) for k, (s, d) in _MESH_SOURCE.items()]
+    return source + _class_rows(MeshInstance, exclude=("parts",))
+
+
+def _transform_rows() -> list[Row]:
+    rows = _field_rows(scene._TRANSFORM_FIELDS, inspect.signature(scene.transform_matrix))
+    return rows + [Row("matrix", scene._matrix4.schema, False, None, False, "m", _MATRIX_DOC)]
+
+
+def _light_rows(kind: str) -> list[Row]:
+    cls = scene._LIGHT_TYPES[kind]
+    return [Row("type", {"const": kind}, True, None, False, "", _LIGHT_TYPE_DOC)] + _class_rows(cls)
+
+
+def _setting_schema(meta: dict) -> dict:
+    if meta["choices"] is not None:
+        return {"enum": list(meta["choices"])}
+    kind = {int: "integer", float: "number"}[meta["type"]]
+    return {"type": kind, "minimum": meta["lo"], "maximum": meta["hi"]}
+
+
+def _job_rows() -> list[Row]:
+    sizes = inspect.signature(batch.read_jobs).parameters
+    schemas = {
+        "scene": {"anyOf": [{"type": "string"}, {"$ref": "#/$defs/scene"}]},
+        **{key: _output_schema(suffixes) for key, (_, suffixes) in batch.OUTPUTS.items()},
+        "camera": {"$ref": "#/$defs/camera_overrides"},
+        "settings": {"$ref": "#/$defs/settings"},
+        "width": {"type": "integer", "minimum": 1},
+        "height": {"type": "integer", "minimum": 1},
+    }
+    defaults = {"camera": ({}, False), "settings": ({}, False),
+                **{k: (f"the batch's `--{k}` ({sizes[k].default} unless given)", True)
+                   for k in ("width", "height")}}
+    units = {"width": "pixels", "height": "pixels"}
+    if set(schemas) != set(batch.JOB_KEYS):
+        raise KeyError(f"job keys {sorted(set(batch.JOB_KEYS) ^ set(schemas))} are described "
+                       "in only one of rawk.batch.JOB_KEYS and rawk.scene_format")
+    return [Row(key, schemas[key], key == "scene", *defaults.get(key, (None, False)),
+                units.get(key, ""), doc) for key, doc in batch.JOB_KEYS.items()]
+
+
+# The type column's words for the patterns of output paths.
+_PATTERN_WORDS: dict[str, str] = {}
+
+
+def _output_schema(suffixes: tuple[str, ...]) -> dict:
+    """A relative path inside the output folder (no '..') ending in one of ``suffixes``,
+    matched without regard to case as the loader does."""
+    ends = "|".join("".join(f"[{c.lower()}{c.upper()}]" if c.isalpha() else re.escape(c)
+                            for c in s) for s in suffixes)
+    pattern = rf"^(?!/)(?!(.*/)?\.\.(/|$)).*(^|/)[^/]+(?:{ends})$"
+    _PATTERN_WORDS[pattern] = f"relative path ending in {' or '.join(suffixes)}"
+    return {"type": "string", "pattern": pattern}
+
+
+# --------------------------------------------------------------------------- schemas
+
+
+def _object(rows: list[Row], **extra: Any) -> dict:
+    props = {}
+    for r in rows:
+        prop = {**copy.deepcopy(r.schema), "description": _plain(r.doc)}
+        if r.default is not None and not r.prose:
+            prop["default"] = r.default
+        props[r.key] = prop
+    out = {"type": "object", "properties": props, "additionalProperties": False}
+    required = [r.key for r in rows if r.required]
+    if required:
+        out["required"] = required
+    return {**out, **extra}
+
+
+def _branch(key: str, value: str, rows: list[Row]) -> dict:
+    """The keys, required keys and defaults of the objects whose ``key`` is ``value``."""
+    then: dict[str, Any] = {"propertyNames": {"enum": [r.key for r in rows]}}
+    required = [r.key for r in rows if r.required]
+    if required:
+        then["required"] = required
+    defaults = {r.key: {"default": r.default} for r in rows
+                if r.default is not None and not r.prose}
+    if defaults:
+        then["properties"] = defaults
+    return {"if": {"required": [key], "properties": {key: {"const": value}}}, "then": then}
+
+
+def _plain(text: str) -> str:
+    return text.replace("`", "")
+
+
+def _defs() -> dict[str, dict]:
+    camera = _class_rows(Camera)
+    params = _primitive_rows()
+    mesh_rows = _mesh_rows()
+    source = {r.key: r for r in mesh_rows if r.key in _MESH_SOURCE}
+    common = [r for r in mesh_rows if r.key not in _MESH_SOURCE]
+    # A primitive's parameters with that primitive's defaults, in its branch only.
+    union = [source["primitive"], *(r._replace(default=None) for r, _ in params), source["path"],
+             *common]
+    branches = []
+    for kind in meshes.PRIMITIVES:
+        own = [r._replace(default=meshes._SEGMENTS[kind], prose=False) if r.key == "segments"
+               else r for r, kinds in params if kind in kinds]
+        branches.append(_branch("primitive", kind, [source["primitive"], *own, *common]))
+    path = _branch("path", "", [source["path"], *common])
+    path["if"] = {"required": ["path"]}
+    mesh = _object(union, oneOf=[{"required": ["primitive"]}, {"required": ["path"]}],
+                   allOf=branches + [path])
+
+    light_rows = {kind: _light_rows(kind) for kind in scene._LIGHT_TYPES}
+    union = {}
+    for rows in light_rows.values():
+        for r in rows:
+            if r.key in union and r.key != "type" and r.schema != union[r.key].schema:
+                raise ValueError(f"light key {r.key!r} means different things for different types")
+            union.setdefault(r.key, r)
+    union["type"] = union["type"]._replace(schema={"enum": list(scene._LIGHT_TYPES)})
+    light = _object([r._replace(default=None, required=r.key == "type") for r in union.values()],
+                    allOf=[_branch("type", kind, rows) for kind, rows in light_rows.items()])
+
+    settings: dict[str, dict] = {}
+    groups: dict[str, dict] = {}
+    for key, meta in options():
+        prop = {**_setting_schema(meta), "description": _plain(meta["doc"])}
+        settings[key] = prop
+        if "." in key:
+            prefix, rest = key.split(".", 1)
+            groups.setdefault(prefix, {})[rest] = prop
+    for prefix, props in groups.items():
+        settings[prefix] = {"type": "object", "properties": props, "additionalProperties": False,
+                            "description": f"The {prefix}.* settings as one object."}
+
+    return {
+        "camera": _object(camera),
+        "material": _object(_class_rows(Material)),
+        "mesh": mesh,
+        "transform": _object(_transform_rows(),
+                             **{"if": {"required": ["matrix"]}, "then": {"maxProperties": 1}}),
+        "light": light,
+        "settings": {"type": "object", "properties": settings, "additionalProperties": False},
+    }
+
+
+def scene_schema() -> dict:
+    """The JSON Schema of a scene file."""
+    return {"$schema": DIALECT, "title": "rawk scene file",
+            "description": "A rawk scene (docs/scene-format.md).",
+            **_object(_top_rows()), "$defs": _defs()}
+
+
+def job_schema() -> dict:
+    """The JSON Schema of one line of a job file (``rawk batch``)."""
+    defs = _defs()
+    top = scene_schema()
+    defs["scene"] = {k: v for k, v in top.items() if k not in ("$schema", "$defs")}
+    defs["camera_overrides"] = _object(_class_rows(Camera, required_ok=False))
+    outputs = [{"required": [k]} for k in batch.OUTPUTS]
+    return {"$schema": DIALECT, "title": "rawk batch job",
+            "description": "One line of a rawk batch job file (docs/scene-format.md).",
+            **_object(_job_rows(), anyOf=outputs), "$defs": defs}
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def describe(schema: dict, plural: bool = False) -> str:
+    """A schema fragment in words, as the tables' type column shows it."""
+    if "$ref" in schema:
+        name = schema["$ref"].rsplit("/", 1)[1]
+        name = "camera" if name == "camera_overrides" else name
+        return f"{name} object{'s' if plural else ''} ([{name}](#{_ANCHORS[name]}))"
+    for key in ("anyOf", "oneOf"):
+        if key in schema:
+            return " or ".join(describe(s, plural) for s in schema[key])
+    if "enum" in schema:
+        return ", ".join(f"`{json.dumps(v)}`" for v in schema["enum"])
+    if "const" in schema:
+        return f"`{json.dumps(schema['const'])}`"
+    kind = schema.get("type")
+    if kind in ("number", "integer"):
+        word = kind + ("s" if plural else "")
+        if schema.get("not") == {"const": 0}:
+            return f"non-zero {word}"
+        lo = schema.get("minimum", schema.get("exclusiveMinimum"))
+        hi = schema.get("maximum", schema.get("exclusiveMaximum"))
+        if lo is not None and hi is not None:
+            return (f"{word} in {'(' if 'exclusiveMinimum' in schema else '['}{lo:g}, {hi:g}"
+                    f"{')' if 'exclusiveMaximum' in schema else ']'}")
+        if lo is not None:
+            return f"{word} {'>' if 'exclusiveMinimum' in schema else '≥'} {lo:g}"
+        return word
+    if kind == "boolean":
+        return "`true` or `false`"
+    if kind == "string":
+        if "pattern" in schema:
+            return _PATTERN_WORDS[schema["pattern"]]
+        return "strings" if plural else "string"
+    if kind == "array":
+        if "prefixItems" in schema:
+            rows = schema["prefixItems"]
+            last = json.dumps(rows[-1]["const"])
+            return f"{len(rows)} rows, each a {describe(rows[0])}; the last {last}"
+        items = describe(schema["items"], plural=True)
+        if schema.get("minItems") == schema.get("maxItems") is not None:
+            return f"list of {schema['minItems']} {items}"
+        return f"list of {items}"
+    if kind == "object" and "additionalProperties" in schema:
+        return f"object of named {describe(schema['additionalProperties'], plural=True)}"
+    raise ValueError(f"no words for the schema {schema}")
+
+
+def _cell(value: Any) -> str:
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def _default(row: Row) -> str:
+    if row.required:
+        return "**required**"
+    if row.default is None:
+        return ""
+    if row.prose:
+        return row.default
+    return f"`{_compact(row.default)}`"
+
+
+def _compact(value: Any) -> str:
+    """JSON as a person writes it: 1 rather than 1.0."""
+    if isinstance(value, list):
+        return "[" + ", ".join(map(_compact, value)) + "]"
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
+    return json.dumps(value)
+
+
+def _table(rows: list[Row], extra: dict[str, str] | None = None) -> str:
+    head = "| key | type | default | unit | meaning |"
+    if extra:
+        head = "| key | for | type | default | unit | meaning |"
+    out = [head, "|" + "---|" * head.count(" | ") + "---|"]
+    for r in rows:
+        cells = [f"`{r.key}`"] + ([extra[r.key]] if extra else [])
+        cells += [describe(r.schema), _default(r), r.unit, r.doc]
+        out.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return "\n".join(out)
+
+
+def _settings_table() -> str:
+    out = ["| key | type | default | meaning |", "|---|---|---|---|"]
+    for key, meta in options():
+        presets = meta["presets"]
+        if len(set(map(str, presets.values()))) == 1:
+            default = f"`{_compact(next(iter(presets.values())))}`"
+        else:
+            default = ", ".join(f"{p}: `{_compact(v)}`" for p, v in presets.items())
+        if key == "preset":
+            default = f"`{json.dumps(Settings.__dataclass_fields__['preset'].default)}`"
+        out.append("| " + " | ".join(_cell(c) for c in (f"`{key}`", describe(_setting_schema(meta)),
+                                                        default, meta["doc"])) + " |")
+    return "\n".join(out)
+
+
+def tables() -> dict[str, str]:
+    """Each generated block of docs/scene-format.md, by name."""
+    params = _primitive_rows()
+    return {
+        "top": _table(_top_rows()),
+        "camera": _table(_class_rows(Camera)),
+        "material": _table(_class_rows(Material)),
+        "mesh": _table(_mesh_rows()),
+        "primitives": _table([r for r, _ in params],
+                             {r.key: ", ".join(kinds) for r, kinds in params}),
+        "transform": _table(_transform_rows()),
+        **{f"light-{kind}": _table(_light_rows(kind)) for kind in scene._LIGHT_TYPES},
+        "settings": _settings_table(),
+        "job": _table(_job_rows()),
+    }
+
+
+_BLOCK = re.compile(r"(<!-- generated:([\w-]+):begin -->\n).*?(<!-- generated:\2:end -->)", re.S)
+
+
+def render_doc(text: str) -> str:
+    """``text`` (docs/scene-format.md) with every generated block replaced by its table;
+    raises if a block is missing or unknown."""
+    blocks = tables()
+    found = set()
+
+    def fill(m: re.Match) -> str:
+        if m.group(2) not in blocks:
+            raise KeyError(f"unknown generated block {m.group(2)!r}")
+        found.add(m.group(2))
+        return m.group(1) + blocks[m.group(2)] + "\n" + m.group(3)
+
+    out = _BLOCK.sub(fill, text)
+    if found != set(blocks):
+        raise KeyError(f"blocks without markers: {', '.join(sorted(set(blocks) - found))}")
+    return out
+
+
+def schema_text(schema: dict) -> str:
+    return json.dumps(schema, indent=2, ensure_ascii=False) + "\n"
+
+
+def write() -> None:
+    """Regenerate docs/scene-format.md's tables and rawk/schemas/*.schema.json."""
+    DOC.write_text(render_doc(DOC.read_text()))
+    SCHEMA_DIR.mkdir(exist_ok=True)
+    for name, schema in (("scene", scene_schema()), ("job", job_schema())):
+        (SCHEMA_DIR / f"{name}.schema.json").write_text(schema_text(schema))
+
+
+if __name__ == "__main__":
+    write()
+    print(f"wrote {DOC} and {SCHEMA_DIR}/*.schema.json", file=sys.stderr)
