@@ -17,7 +17,7 @@ from pathlib import Path
 import rawk
 from rawk.outputs import write_all
 
-# The same thing a scene file holds (see DESIGN.md, "Scene file"), as a Python dict.
+# The same thing a scene file holds (see docs/scene-format.md), as a Python dict.
 STILL_LIFE = {
     "rawk_scene": 1,
     "camera": {"position": [2.2, 1.6, 3.2], "target": [0, 0.45, 0], "fov_y": 45},

@@ -1,4 +1,4 @@
-"""The exact shading model of DESIGN.md on the CPU: float64 numpy with ray-cast visibility.
+"""The exact shading model (docs/scene-format.md) on the CPU: float64 numpy, ray-cast visibility.
 
 This is the answer the GPU's approximations are measured against. It mirrors the GPU's
 conventions (camera, pixel centres, near/far clipping, interpolated vertex normals, two-sided

@@ -881,7 +881,7 @@ class Scene(Versioned):
 
     @classmethod
     def from_dict(cls, data: Any, base_dir: str | Path = ".", source: str = "<dict>") -> Scene:
-        """Build a scene from parsed scene-file JSON (see DESIGN.md, "Scene file")."""
+        """Build a scene from parsed scene-file JSON (see docs/scene-format.md)."""
         return _Loader(Path(base_dir), source).scene(data)
 
 

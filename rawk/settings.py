@@ -180,7 +180,7 @@ class DisplaySettings(_Group):
 
 
 # group attribute -> (class, key prefix). Lighting and display knobs are top-level keys
-# (`specular`, `tonemap`, `aa`), as the design contract names them.
+# (`specular`, `tonemap`, `aa`), as scene files and --set spell them (docs/scene-format.md).
 _GROUPS = {"lighting": LightingSettings, "shadow": ShadowSettings, "sss": SkinSettings,
            "bloom": BloomSettings, "display": DisplaySettings}
 _PREFIX = {"lighting": "", "shadow": "shadow.", "sss": "sss.", "bloom": "bloom.", "display": ""}

@@ -44,7 +44,7 @@ def render(gl_ctx):
 
 
 def pixel_rays(camera_pos, target, up, fov_y, width, height):
-    """World-space ray directions through pixel centres (DESIGN.md conventions), computed
+    """World-space ray directions through pixel centres (docs/scene-format.md), computed
     here independently of rawk: (H, W, 3), not normalised, unit length along the view axis."""
     pos, tgt, up = (np.asarray(v, np.float64) for v in (camera_pos, target, up))
     f = tgt - pos
@@ -70,7 +70,7 @@ def plane_hits(camera_pos, rays):
 
 
 def attenuation(points, center, radii, rotation=np.eye(3)):
-    """DESIGN.md: d = |diag(1/r) R^T (p - c)|, Att = clamp(1 - d^2, 0, 1)^2; returns (Att, d)."""
+    """docs/scene-format.md: d = |diag(1/r) R^T (p - c)|, Att = clamp(1 - d^2, 0, 1)^2; (Att, d)."""
     local = (points - np.asarray(center)) @ np.asarray(rotation)   # rows: R^T (p - c)
     d = np.linalg.norm(local / np.asarray(radii, np.float64), axis=-1)
     return np.clip(1 - d * d, 0, 1) ** 2, d

@@ -57,7 +57,7 @@ def test_two_coloured_lights_on_glossy_plane(render):
     on_plane = np.isfinite(exact).all(axis=-1)
     rgb = render(scene, w, h, specular="rgb", light_buffer="rgba32f").hdr
     assert np.abs(rgb - np.nan_to_num(exact))[on_plane].max() < 2e-3
-    # The chromaticity reconstruction of DESIGN.md, computed here from the exact sums.
+    # The chromaticity reconstruction of docs/scene-format.md, from the exact sums.
     chroma = diffuse / (lum(diffuse)[..., None] + 1e-4) * spec_lum[..., None]
     expected = base + chroma * s
     approx = render(scene, w, h, specular="luminance", light_buffer="rgba32f").hdr

@@ -609,7 +609,8 @@ def test_scene_fields_are_validated():
 
 # --------------------------------------------------------------------------- scene files
 
-DESIGN_EXAMPLE = {
+# The example scene of docs/scene-format.md, with a model file in place of a box.
+FORMAT_EXAMPLE = {
     "rawk_scene": 1,
     "camera": {"position": [0, 2, 6], "target": [0, 1, 0], "fov_y": 50, "near": 0.05, "far": 100},
     "ambient": [0.02, 0.02, 0.02],
@@ -628,8 +629,8 @@ DESIGN_EXAMPLE = {
 }
 
 
-def test_design_example_loads(tmp_path, obj_file, monkeypatch):
-    path = write_scene(tmp_path / "scene.json", DESIGN_EXAMPLE)
+def test_format_example_loads(tmp_path, obj_file, monkeypatch):
+    path = write_scene(tmp_path / "scene.json", FORMAT_EXAMPLE)
     monkeypatch.chdir("/")  # mesh paths are relative to the scene file, not the cwd
     scene = Scene.load(path)
     assert scene.camera.position == (0, 2, 6) and scene.camera.up == (0, 1, 0)

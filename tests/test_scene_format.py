@@ -144,7 +144,7 @@ def scene_as_file(s: Scene) -> dict:
 
 def valid_scenes():
     from test_cli import SCENE as cli_scene
-    from test_scene import DESIGN_EXAMPLE
+    from test_scene import FORMAT_EXAMPLE
     from test_batch import SCENE as batch_scene
     yield "examples/orbit_scene.json", json.loads((ROOT / "examples" / "orbit_scene.json").read_text()), True
     yield "examples/render_model.py", example_module("render_model").STILL_LIFE, True
@@ -153,7 +153,7 @@ def valid_scenes():
     yield "demo (as a scene file)", scene_as_file(demo_scene(lights=20)), True
     yield "tests/test_cli.py", cli_scene, True
     yield "tests/test_batch.py", batch_scene, True
-    yield "tests/test_scene.py", DESIGN_EXAMPLE, False       # names a model file the test makes
+    yield "tests/test_scene.py", FORMAT_EXAMPLE, False       # names a model file the test makes
 
 
 @pytest.mark.parametrize("name, doc, loads", list(valid_scenes()), ids=lambda v: v if isinstance(v, str) else "")

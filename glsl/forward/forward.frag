@@ -1,6 +1,6 @@
 // ---------------------------------------------------------------------------------------
 // Forward lighting of blended objects (and, with OPAQUE, of everything under
-// pipeline=forward) by the exact model of DESIGN.md (RGB specular, every
+// pipeline=forward) by the exact model of docs/scene-format.md (RGB specular, every
 // light of the object's list, ESM shadows where the light has a map). Deferred lighting
 // cannot light what is not in the depth buffer (Engel, FMX 2011: "a separate lighting path
 // for blended objects, or order-independent transparency").

@@ -17,5 +17,5 @@ ivec2 aa_clamp(ivec2 p) { return clamp(p, ivec2(0), textureSize(s_color, 0) - 1)
 
 vec3 aa_color(ivec2 p) { return texelFetch(s_color, aa_clamp(p), 0).rgb; }
 
-// Luma of the display colour: DESIGN.md's Rec. 709 weights on the encoded values.
+// Luma of the display colour: the Rec. 709 weights of lum() on the encoded values.
 float aa_luma(ivec2 p) { return lum(aa_color(p)); }

@@ -1,6 +1,6 @@
-// Shared conventions of rawk (see DESIGN.md "Conventions").
+// Shared conventions of rawk (see docs/scene-format.md, "Conventions").
 
-// Rec. 709 luminance, the weights the design contract fixes.
+// Rec. 709 luminance, the weights docs/scene-format.md gives ("Shading model").
 float lum(vec3 c) { return dot(c, vec3(0.2126, 0.7152, 0.0722)); }
 
 // Exact sRGB transfer functions (IEC 61966-2-1), not the 2.2 gamma approximation.

@@ -1,7 +1,7 @@
 // ---------------------------------------------------------------------------------------
 // One light's contribution in the light pre-pass (Engel, "Light Pre-Pass Renderer", 2008;
 // "Deferred Lighting / Shadows / Materials", FMX 2011), with the ellipsoidal attenuation of
-// DESIGN.md: d = |diag(1/r) R^T (p - c)|, Att = clamp(1 - d^2, 0, 1)^2.
+// docs/scene-format.md: d = |diag(1/r) R^T (p - c)|, Att = clamp(1 - d^2, 0, 1)^2.
 // ---------------------------------------------------------------------------------------
 #include "common.glsl"
 

@@ -3,7 +3,7 @@
 // the skin composite (which adds it after the subsurface blur). With SPECULAR_RGB the sum
 // was accumulated exactly in its own target; otherwise its colour is rebuilt from the
 // diffuse chromaticity: spec = L_rgb / (lum(L_rgb) + eps) * L_a (Engel, "Light Pre-Pass:
-// More Blood", 2008), eps = 1e-4 as DESIGN.md fixes it.
+// More Blood", 2008), eps = 1e-4 (docs/scene-format.md, "Shading model").
 // ---------------------------------------------------------------------------------------
 #include "common.glsl"
 
