@@ -124,7 +124,7 @@ def _number(lo: float | None = None, hi: float | None = None, *,
 
 
 def _integer(lo: int, hi: int) -> Callable[[Any], int]:
-    """A validator for one integer in [lo, hi] (a JSON number with a fraction is refused)."""
+    """A validator for one integer in [lo, hi]; a float is refused, even 40.0."""
 
     def check(value: Any) -> int:
         if (isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral)

@@ -410,6 +410,9 @@ def tables() -> dict[str, str]:
         **{f"light-{kind}": _table(_light_rows(kind)) for kind in scene._LIGHT_TYPES},
         "settings": _settings_table(),
         "job": _table(_job_rows()),
+        "limits": (f"Scene files are at most {scene._MAX_SCENE_FILE_BYTES // 2**20} MiB; model "
+                   f"files at most {meshes.MAX_FILE_BYTES // 2**20} MiB and "
+                   f"{meshes.MAX_TRIANGLES:,} triangles."),
     }
 
 
