@@ -81,9 +81,35 @@ class View:
     height: int
 
     @property
-    def ray(self) -> tuple[float, float]:
-        """NDC -> view-space slope per unit depth (symmetric frustum; y < 0: FLIP_Y)."""
-        return (1.0 / self.proj[0, 0], 1.0 / self.proj[1, 1])
+    def orthographic(self) -> bool:
+        return self.proj[3, 3] == 1.0
+
+    @property
+    def unproject(self) -> tuple[float, float, float, float]:
+        """``u_unproject`` of glsl/include/view.glsl: (sx, sy, ox, oy) with a pixel's
+        view-space xy = (ndc * s + o) * depth (perspective) or ndc * s + o (orthographic),
+        for off-centre frusta too (y < 0: FLIP_Y)."""
+        p = self.proj
+        sx, sy = 1.0 / p[0, 0], 1.0 / p[1, 1]
+        if self.orthographic:          # ndc = P00 x + P03
+            return (sx, sy, -p[0, 3] * sx, -p[1, 3] * sy)
+        return (sx, sy, p[0, 2] * sx, p[1, 2] * sy)   # ndc = (P00 x + P02 z) / -z, z = -depth
+
+    def view_uniforms(self, world: bool = False) -> dict:
+        """The uniforms of glsl/include/view.glsl and lighting.glsl's ``u_ortho_view`` (for
+        shading in view space, or with ``world`` in world space relative to the eye)."""
+        towards = (0.0, 0.0, 0.0)
+        if self.orthographic:
+            towards = tuple(map(float, self.view[2, :3])) if world else (0.0, 0.0, 1.0)
+        return {"u_unproject": self.unproject, "u_orthographic": float(self.orthographic),
+                "u_ortho_view": towards}
+
+    @property
+    def near_reach(self) -> float:
+        """The farthest the near plane's rectangle reaches from the camera's position."""
+        corners = np.array([[x, y, -1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)])
+        points = corners @ np.linalg.inv(self.proj).T
+        return float(np.linalg.norm(points[:, :3] / points[:, 3:], axis=1).max())
 
 
 def _members(program: moderngl.Program) -> dict:

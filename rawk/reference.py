@@ -313,6 +313,7 @@ class _Surface:
     @classmethod
     def at(cls, tris: _Triangles, k: np.ndarray, u: np.ndarray, v: np.ndarray,
            points: np.ndarray, eye: np.ndarray) -> _Surface:
+        """``eye``: each point's ray origin (the view vector points back along the ray)."""
         w = np.stack([1.0 - u - v, u, v], axis=1)[:, :, None]     # corner weights
 
         views = eye - points
@@ -442,8 +443,10 @@ def _scatter_skin(hdr: np.ndarray, diffuse: np.ndarray, points: np.ndarray, hit:
     mask = np.zeros(size, bool)
     img_d[hit[skin]], img_p[hit[skin]], mask[hit[skin]] = diffuse[skin], points[skin], True
     img_d, img_p, mask = (a.reshape(height, width, -1) for a in (img_d, img_p, mask))
-    focal = height / (2 * np.tan(np.radians(camera.fov_y) / 2))
-    nearest = depth.reshape(height, width)[mask[..., 0]].min()
+    # Pixels per world unit across the view at depth 1 (perspective) or at any depth.
+    focal = camera.projection_matrix(width / height, (width, height))[1, 1] * height / 2
+    nearest = 1.0 if camera.projection == "orthographic" else \
+        depth.reshape(height, width)[mask[..., 0]].min()
     half = int(min(_MAX_SCATTER_PX, np.ceil(reach / nearest * focal)))
     # Each Gaussian is normalised on its own (it carries its weight's share of the light):
     # sampled at pixel spacing, a sub-pixel Gaussian then rightly leaves its pixel as it is.
@@ -475,7 +478,7 @@ class _NoCaster:
         return _empty_hits(len(origins))
 
 
-def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, eye: np.ndarray,
+def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, origins: np.ndarray,
                        dirs: np.ndarray, t_opaque: np.ndarray, near: float, tiles: np.ndarray,
                        hdr: np.ndarray, offset: float) -> None:
     """Peel the blended layers in front of the opaque surface, nearest first, then composite
@@ -485,13 +488,14 @@ def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, eye: n
     active = np.arange(len(dirs))
     layers = []
     for _ in range(MAX_LAYERS):
-        k, t, u, v = gcaster.first_hit(np.broadcast_to(eye, (len(active), 3)), dirs[active],
+        k, t, u, v = gcaster.first_hit(origins[active], dirs[active],
                                        t_min[active], t_opaque[active])
         found = k >= 0
         if not found.any():
             break
         idx, k, t = active[found], k[found], t[found]
-        surface = _Surface.at(glass, k, u[found], v[found], eye + t[:, None] * dirs[idx], eye)
+        surface = _Surface.at(glass, k, u[found], v[found], origins[idx] + t[:, None] * dirs[idx],
+                              origins[idx])
         opacity = np.array([m.opacity for m in glass.materials])[glass.material[k]]
         layers.append((idx, _shade(scene, surface, tiles[idx], shadows, offset)[0], opacity))
         t_min[idx] = np.nextafter(t, np.inf) * (1 + 1e-12)     # past this layer
@@ -504,16 +508,23 @@ def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, eye: n
 
 
 def _primary_rays(camera: Camera, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """The eye and (H·W, 3) world directions through the pixel centres, scaled to unit length
-    along the view axis, so a hit's ray parameter is its linear view depth."""
+    """(H·W, 3) world origins and directions of the rays through the pixel centres, each
+    direction of unit length along the view axis and each origin on the plane through the
+    camera's position across it, so a hit's ray parameter is its linear view depth. The
+    origins are the eye (perspective) or spread over that plane (orthographic)."""
     x = (np.arange(width) + 0.5) / width * 2.0 - 1.0
     y = 1.0 - (np.arange(height) + 0.5) / height * 2.0
     ndc = np.stack(np.broadcast_arrays(x[None, :], y[:, None], -1.0, 1.0), axis=-1).reshape(-1, 4)
-    view = ndc @ np.linalg.inv(camera.projection_matrix(width / height)).T
-    view = view[:, :3] / view[:, 3:]
-    view /= -view[:, 2:]                        # the camera looks down −z
+    view = ndc @ np.linalg.inv(camera.projection_matrix(width / height, (width, height))).T
+    view = view[:, :3] / view[:, 3:]            # points on the near plane
     to_world = np.linalg.inv(camera.view_matrix())
-    return to_world[:3, 3], view @ to_world[:3, :3].T
+    if camera.projection == "orthographic":
+        origins = view * np.array([1.0, 1.0, 0.0])
+        dirs = np.broadcast_to(np.array([0.0, 0.0, -1.0]), view.shape)
+    else:
+        origins = np.zeros_like(view)
+        dirs = view / -view[:, 2:]              # the camera looks down −z
+    return origins @ to_world[:3, :3].T + to_world[:3, 3], dirs @ to_world[:3, :3].T
 
 
 def _display(hdr: np.ndarray, settings: Settings) -> np.ndarray:
@@ -543,13 +554,12 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
             raise ContextError(f"{name}: expected a positive integer, got {value!r}")
     camera = camera or scene.camera or scene.frame_camera()
     settings = (settings or Settings()).layered(scene.settings or {})
-    eye, dirs = _primary_rays(camera, width, height)
+    origins, dirs = _primary_rays(camera, width, height)
     hdr = np.tile(np.asarray(scene.background, np.float64), (width * height, 1))
     depth = np.full(width * height, np.inf)
 
     tris, glass = _Triangles.of(scene), _Triangles.of(scene, blended=True)
     caster = None
-    origins = np.broadcast_to(eye, dirs.shape)
     row, col = np.divmod(np.arange(width * height), width)
     tiles = row // _TILE * (width // _TILE + 1) + col // _TILE
     scale = max(t.scale() for t in (tris, glass) if t is not None) if (tris or glass) else 1.0
@@ -557,7 +567,8 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
         caster = _caster(tris.v0, tris.e1, tris.e2, scale)
         k, t, u, v = caster.first_hit(origins, dirs, camera.near, camera.far)
         hit = np.flatnonzero(k >= 0)
-        surface = _Surface.at(tris, k[hit], u[hit], v[hit], eye + t[hit, None] * dirs[hit], eye)
+        surface = _Surface.at(tris, k[hit], u[hit], v[hit], origins[hit] + t[hit, None] * dirs[hit],
+                              origins[hit])
         hdr[hit], diffuse = _shade(scene, surface, tiles[hit], caster, SHADOW_OFFSET * scale)
         depth[hit] = t[hit]
         skin = np.array([m.kind == "skin" for m in tris.materials])[tris.material[k[hit]]]
@@ -565,7 +576,7 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
             _scatter_skin(hdr, diffuse, surface.points, hit, skin, depth, camera, width, height,
                           settings.sss.width)
     if glass is not None:
-        _composite_blended(scene, glass, caster or _NoCaster(), eye, dirs, np.minimum(depth, camera.far),
+        _composite_blended(scene, glass, caster or _NoCaster(), origins, dirs, np.minimum(depth, camera.far),
                            camera.near, tiles, hdr, SHADOW_OFFSET * scale)
 
     assert np.isfinite(hdr).all(), "rawk.reference produced a non-finite radiance (a bug)"

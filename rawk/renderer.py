@@ -173,7 +173,7 @@ class Renderer:
         camera = camera or scene.camera or self._framed_camera(scene)
         w, h = self.width, self.height
         return self._view.get(camera, lambda: (camera.version, w, h), lambda: View(
-            camera, camera.view_matrix(), FLIP_Y @ camera.projection_matrix(w / h), w, h))
+            camera, camera.view_matrix(), FLIP_Y @ camera.projection_matrix(w / h, (w, h)), w, h))
 
     def draw(self, scene: Scene, camera: Camera | None = None) -> dict[str, Any]:
         """Render into the pipeline's targets without reading back (the viewer's path).

@@ -25,7 +25,9 @@ from rawk.errors import SceneError, SettingsError
 from rawk.settings import validate_overrides
 
 __all__ = [
+    "CAMERA_KEYS",
     "Camera",
+    "camera_from_spec",
     "EllipsoidLight",
     "FieldError",
     "Light",
@@ -314,9 +316,65 @@ def transform_matrix(translation=(0.0, 0.0, 0.0), rotation=(0.0, 0.0, 0.0),
 
 # --------------------------------------------------------------------------- camera
 
+# OpenCV's camera axes (x right, y down, z forward) are OpenGL's (x right, y up, looking
+# down -z) with y and z negated: the same diagonal converts a pose either way.
+_CV_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+CONVENTIONS = ("opencv", "opengl")
+PROJECTIONS = ("perspective", "orthographic")
+
+
+def _intrinsics(value: Any) -> np.ndarray | None:
+    """None, or a pinhole K = [[fx, 0, cx], [0, fy, cy], [0, 0, 1]] as a read-only array."""
+    if value is None:
+        return None
+    expected = "expected a 3x3 intrinsic matrix [[fx, 0, cx], [0, fy, cy], [0, 0, 1]]"
+    rows = value.tolist() if isinstance(value, np.ndarray) and value.ndim == 2 else value
+    if not isinstance(rows, (list, tuple)) or len(rows) != 3:
+        raise _Invalid(f"{expected}, got {_show(value)}")
+    k = []
+    for i, row in enumerate(rows):
+        try:
+            k.append(_vector(3)(row))
+        except _Invalid as e:
+            raise _Invalid(e.what, f"[{i}]{e.suffix}") from None
+    k = np.array(k, np.float64)
+    for (i, j), want in {(0, 1): 0.0, (1, 0): 0.0, (2, 0): 0.0, (2, 1): 0.0, (2, 2): 1.0}.items():
+        if k[i, j] != want:
+            what = " (skew is not supported)" if (i, j) == (0, 1) else ""
+            raise _Invalid(f"expected {want:g}{what}, got {_show(k[i, j])}", f"[{i}][{j}]")
+    for i, name in ((0, "fx"), (1, "fy")):
+        if not k[i, i] > 0.0:
+            raise _Invalid(f"expected a focal length {name} > 0 (pixels), got {_show(k[i, i])}",
+                           f"[{i}][{i}]")
+    k.setflags(write=False)
+    return k
+
+
+def _pose(value: Any, convention: str) -> tuple[Vec3, Vec3, Vec3]:
+    """(position, target, up) of a rigid cam_to_world matrix in ``convention``."""
+    m = _matrix4(value)
+    r = m[:3, :3]
+    if not np.allclose(r.T @ r, np.eye(3), rtol=0.0, atol=1e-6) or np.linalg.det(r) < 0.0:
+        raise _Invalid("expected a rigid pose (a rotation and a translation: orthonormal "
+                       "columns, determinant +1, no scale)")
+    if convention == "opencv":
+        m = m @ _CV_TO_GL
+    position = m[:3, 3]
+    # The look-at of (position, position + forward, camera y) rebuilds this rotation.
+    return tuple(position), tuple(position - m[:3, 2]), tuple(m[:3, 1])
+
 
 class Camera(Versioned):
-    """A perspective camera: standard OpenGL look-at and perspective, fov_y vertical in degrees."""
+    """A pinhole or orthographic camera.
+
+    Placed by look-at (``position``, ``target``, ``up``) or by a camera-to-world pose
+    (:meth:`from_pose`, :meth:`from_intrinsics`, :meth:`orthographic`, which turn the pose
+    into the same three fields). Its projection is one of: perspective with the vertical
+    field of view ``fov_y`` (degrees, square pixels); perspective from intrinsics ``K``
+    (pixels, OpenCV's convention: the centre of the top-left pixel is (0, 0)), for the
+    render's width and height; orthographic with ``view_height`` world units from the
+    bottom to the top edge of the image (the width follows the aspect ratio).
+    """
 
     _fields = {
         "position": _vector(3),
@@ -325,6 +383,9 @@ class Camera(Versioned):
         "fov_y": _number(0.0, 180.0, lo_open=True, hi_open=True),
         "near": _positive,
         "far": _positive,
+        "projection": _choice(*PROJECTIONS),
+        "K": _intrinsics,
+        "view_height": _positive,
     }
     position: Vec3
     target: Vec3
@@ -332,15 +393,56 @@ class Camera(Versioned):
     fov_y: float
     near: float
     far: float
+    projection: str
+    K: np.ndarray | None
+    view_height: float
 
     def __init__(self, position, target, up=(0.0, 1.0, 0.0), fov_y: float = 50.0,
-                 near: float = 0.05, far: float = 100.0):
-        super().__init__(position=position, target=target, up=up, fov_y=fov_y, near=near, far=far)
+                 near: float = 0.05, far: float = 100.0, projection: str = "perspective",
+                 K: Any = None, view_height: float = 2.0):
+        super().__init__(position=position, target=target, up=up, fov_y=fov_y, near=near, far=far,
+                         projection=projection, K=K, view_height=view_height)
+
+    @classmethod
+    def from_pose(cls, cam_to_world, convention: str = "opencv", **fields: Any) -> Camera:
+        """A camera placed by a rigid 4×4 camera-to-world matrix: ``"opencv"`` (x right, y
+        down, z forward) or ``"opengl"`` (x right, y up, looking down −z) camera axes."""
+        try:
+            convention = _choice(*CONVENTIONS)(convention)
+        except _Invalid as e:
+            raise FieldError(cls.__name__, "convention", e.what) from None
+        try:
+            position, target, up = _pose(cam_to_world, convention)
+        except _Invalid as e:
+            raise FieldError(cls.__name__, "cam_to_world", e.what, e.suffix) from None
+        return cls(position=position, target=target, up=up, **fields)
+
+    @classmethod
+    def from_intrinsics(cls, K, cam_to_world, convention: str = "opencv", near: float = 0.05,
+                        far: float = 100.0) -> Camera:
+        """A pinhole camera from K (fx ≠ fy and any principal point allowed) and a pose."""
+        return cls.from_pose(cam_to_world, convention, K=K, near=near, far=far)
+
+    @classmethod
+    def orthographic(cls, view_height: float, position=None, target=None, up=(0.0, 1.0, 0.0),
+                     cam_to_world=None, convention: str = "opencv", near: float = 0.05,
+                     far: float = 100.0) -> Camera:
+        """An orthographic camera ``view_height`` world units tall, by look-at or a pose."""
+        fields = dict(projection="orthographic", view_height=view_height, near=near, far=far)
+        if cam_to_world is not None:
+            if position is not None or target is not None:
+                raise FieldError(cls.__name__, "cam_to_world",
+                                 "expected either cam_to_world or position/target, got both")
+            return cls.from_pose(cam_to_world, convention, **fields)
+        return cls(position=position, target=target, up=up, **fields)
 
     def _check(self, v: dict[str, Any]) -> None:
         if not v["far"] > v["near"]:
             raise _Invalid(f"expected a number > near ({v['near']:g}), got {v['far']:g}",
                            field="far")
+        if v["K"] is not None and v["projection"] != "perspective":
+            raise _Invalid("expected no K with an orthographic projection (K is a pinhole's)",
+                           field="K")
         forward = np.subtract(v["target"], v["position"])
         if not np.any(forward):
             raise _Invalid(f"expected a point different from position, got {_show(v['target'])}",
@@ -366,20 +468,112 @@ class Camera(Versioned):
         m[:3, 3] = -m[:3, :3] @ eye
         return m
 
-    def projection_matrix(self, aspect: float) -> np.ndarray:
-        """View → clip (OpenGL perspective, depth mapped to [−1, 1]); aspect = width/height."""
+    def cam_to_world(self, convention: str = "opencv") -> np.ndarray:
+        """The rigid 4×4 camera-to-world pose, camera axes as ``convention`` names them."""
+        convention = _choice(*CONVENTIONS)(convention)
+        m = np.linalg.inv(self.view_matrix())
+        return m @ _CV_TO_GL if convention == "opencv" else m
+
+    def world_to_cam(self, convention: str = "opencv") -> np.ndarray:
+        """The inverse of :meth:`cam_to_world`."""
+        return np.linalg.inv(self.cam_to_world(convention))
+
+    def intrinsics(self, width: int, height: int) -> np.ndarray | None:
+        """K of this camera at ``width`` × ``height`` pixels (OpenCV's pixel convention);
+        None for an orthographic camera."""
+        if self.projection == "orthographic":
+            return None
+        if self.K is not None:
+            return np.array(self.K)
+        f = height / (2.0 * math.tan(math.radians(self.fov_y) / 2.0))
+        return np.array([[f, 0.0, (width - 1) / 2.0], [0.0, f, (height - 1) / 2.0], [0, 0, 1.0]])
+
+    def projection_matrix(self, aspect: float, size: tuple[int, int] | None = None) -> np.ndarray:
+        """View → clip (OpenGL, depth mapped to [−1, 1], +y the image's top); aspect =
+        width/height. A camera with ``K`` needs the image ``size`` (width, height)."""
         try:
             aspect = _positive(aspect)
         except _Invalid as e:
             raise FieldError("Camera.projection_matrix", "aspect", e.what) from None
-        f = 1.0 / math.tan(math.radians(self.fov_y) / 2.0)
         n, fa = self.near, self.far
+        if self.projection == "orthographic":
+            h = self.view_height
+            return np.array([
+                [2.0 / (h * aspect), 0.0, 0.0, 0.0],
+                [0.0, 2.0 / h, 0.0, 0.0],
+                [0.0, 0.0, 2.0 / (n - fa), (fa + n) / (n - fa)],
+                [0.0, 0.0, 0.0, 1.0],
+            ])
+        if self.K is None:
+            fx = fy = 1.0 / math.tan(math.radians(self.fov_y) / 2.0)
+            fx /= aspect
+            ox = oy = 0.0
+        else:
+            if size is None:
+                raise FieldError("Camera.projection_matrix", "size",
+                                 "expected the image (width, height): K is in pixels")
+            w, h = size
+            k = self.K
+            # Pixel u's centre is window x = u + 0.5; NDC x = 2 x / w − 1, NDC y = 1 − 2 y / h.
+            fx, fy = 2.0 * k[0, 0] / w, 2.0 * k[1, 1] / h
+            ox, oy = 1.0 - 2.0 * (k[0, 2] + 0.5) / w, 2.0 * (k[1, 2] + 0.5) / h - 1.0
         return np.array([
-            [f / aspect, 0.0, 0.0, 0.0],
-            [0.0, f, 0.0, 0.0],
+            [fx, 0.0, ox, 0.0],
+            [0.0, fy, oy, 0.0],
             [0.0, 0.0, (fa + n) / (n - fa), 2.0 * fa * n / (n - fa)],
             [0.0, 0.0, -1.0, 0.0],
         ])
+
+    def metadata(self, width: int, height: int) -> dict[str, Any]:
+        """What a dataset frame records of this camera (JSON-ready, conventions named)."""
+        k = self.intrinsics(width, height)
+        return {
+            "projection": self.projection,
+            "width": width, "height": height, "near": self.near, "far": self.far,
+            "K": None if k is None else k.tolist(),
+            "view_height": self.view_height if self.projection == "orthographic" else None,
+            "cam_to_world": {c: self.cam_to_world(c).tolist() for c in CONVENTIONS},
+            "world_to_cam": {c: self.world_to_cam(c).tolist() for c in CONVENTIONS},
+            "projection_matrix_opengl": self.projection_matrix(width / height,
+                                                               (width, height)).tolist(),
+            "pixel_convention": "OpenCV: the centre of the top-left pixel is (0, 0), "
+                                "x right, y down",
+        }
+
+
+# Scene-file and job-line camera keys: the Camera fields, plus a pose.
+CAMERA_KEYS = tuple(Camera._fields) + ("cam_to_world", "convention")
+
+
+def camera_from_spec(spec: Mapping[str, Any], base: Camera | None = None) -> Camera:
+    """A Camera from scene-file/job-line keys over ``base``'s fields (its placement is
+    replaced whole by a ``cam_to_world``); FieldErrors name the key."""
+    spec = dict(spec)
+    if "convention" in spec and "cam_to_world" not in spec:
+        raise FieldError("camera", "convention", "expected it only with 'cam_to_world'")
+    if "cam_to_world" in spec:
+        placed = [k for k in ("position", "target", "up") if k in spec]
+        if placed:
+            raise FieldError("camera", placed[0], "expected either 'cam_to_world' or "
+                             "'position'/'target'/'up', got both")
+        try:
+            convention = _choice(*CONVENTIONS)(spec.pop("convention", "opencv"))
+        except _Invalid as e:
+            raise FieldError("camera", "convention", e.what) from None
+        try:
+            position, target, up = _pose(spec.pop("cam_to_world"), convention)
+        except _Invalid as e:
+            raise FieldError("camera", "cam_to_world", e.what, e.suffix) from None
+        spec.update(position=position, target=target, up=up)
+    fields = {} if base is None else {k: getattr(base, k) for k in Camera._fields}
+    if "projection" in spec and spec["projection"] == "orthographic":
+        fields.pop("K", None)    # a perspective base's intrinsics do not carry over
+    fields.update(spec)
+    for key in ("position", "target"):
+        if key not in fields:
+            raise FieldError("camera", key, "missing: expected 'position' and 'target', or "
+                             "'cam_to_world'")
+    return Camera(**fields)
 
 
 # --------------------------------------------------------------------------- material
@@ -501,11 +695,23 @@ def _material_or_none(value: Any) -> Material | None:
     return value
 
 
+def _instance_id(value: Any) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) \
+            or not 0 <= value <= INSTANCE_ID_MAX:
+        raise _Invalid(f"expected an integer in [0, {INSTANCE_ID_MAX}], got {_show(value)}")
+    return int(value)
+
+
+# Instance ids are int32 in the instance output, where -1 marks pixels that hit nothing.
+INSTANCE_ID_MAX = 2**31 - 1
+
+
 class MeshInstance(Versioned):
     """Parts of one mesh placed in the scene.
 
     A part's world matrix is ``transform @ part.transform``. ``material`` overrides every
-    part's own material; None keeps them.
+    part's own material; None keeps them. ``id`` is the instance's value in the
+    ``instance`` output (unique in its scene), ``label`` its class in the ``semantic`` one.
     """
 
     _fields = {
@@ -513,20 +719,24 @@ class MeshInstance(Versioned):
         "material": _material_or_none,
         "dynamic": _boolean,
         "name": _string,
+        "id": _instance_id,
+        "label": _string,
     }
     transform: np.ndarray
     material: Material | None
     dynamic: bool
     name: str
+    id: int
+    label: str
 
     def __init__(self, parts, transform=None, material: Material | None = None,
-                 dynamic: bool = False, name: str = "mesh"):
+                 dynamic: bool = False, name: str = "mesh", id: int = 0, label: str = ""):
         parts = tuple(parts)
         if not parts or not all(isinstance(p, meshes.Part) for p in parts):
             raise SceneError(f"mesh '{name}': expected a non-empty list of Part, got {parts!r:.80}")
         object.__setattr__(self, "_parts", parts)
         super().__init__(transform=np.eye(4) if transform is None else transform,
-                         material=material, dynamic=dynamic, name=name)
+                         material=material, dynamic=dynamic, name=name, id=id, label=label)
 
     @property
     def parts(self) -> tuple[meshes.Part, ...]:
@@ -621,8 +831,11 @@ class Scene(Versioned):
         return tuple(self._lights)
 
     def add_mesh(self, mesh_or_path, material: Material | None = None, transform=None,
-                 dynamic: bool = False, name: str | None = None) -> MeshInstance:
-        """Add a Geometry, trimesh Trimesh/Scene, mesh file path (relative to the cwd) or Parts."""
+                 dynamic: bool = False, name: str | None = None, id: int | None = None,
+                 label: str = "") -> MeshInstance:
+        """Add a Geometry, trimesh Trimesh/Scene, mesh file path (relative to the cwd) or Parts.
+        ``id`` (unique in the scene) defaults to the mesh's index in :attr:`meshes`, or the
+        smallest free id when another mesh already has that one."""
         if isinstance(mesh_or_path, meshes.Geometry):
             parts = [meshes.Part(mesh_or_path, Material(name="default"), np.eye(4))]
             default_name = mesh_or_path.name
@@ -637,8 +850,15 @@ class Scene(Versioned):
         else:
             raise SceneError("add_mesh: expected a Geometry, trimesh.Trimesh, trimesh.Scene, "
                              f"file path or list of Part, got {type(mesh_or_path).__name__}")
+        taken = {m.id for m in self._meshes}
+        if id is None:
+            id = len(self._meshes) if len(self._meshes) not in taken else \
+                next(i for i in itertools.count() if i not in taken)
+        elif id in taken:
+            raise SceneError(f"add_mesh: id {id!r} is already the id of a mesh of this scene; "
+                             "expected an id unique in the scene")
         instance = MeshInstance(parts, transform=transform, material=material, dynamic=dynamic,
-                                name=default_name if name is None else name)
+                                name=default_name if name is None else name, id=id, label=label)
         self._append(self._meshes, instance)
         return instance
 
@@ -673,6 +893,21 @@ class Scene(Versioned):
             self._derived_value = (kinds, casting)
             self._derived_stamp = stamp
         return self._derived_value
+
+    def instance_table(self) -> dict[str, Any]:
+        """The ``instance`` and ``semantic`` outputs' tables: each mesh's id, name and label,
+        and the label ids (1, 2, ... in sorted order; 0 is a mesh without a label). Raises
+        SceneError when two meshes share an id (ids are checked again here: they can be
+        assigned after the meshes were added)."""
+        seen: dict[int, str] = {}
+        for m in self._meshes:
+            if m.id in seen:
+                raise SceneError(f"mesh ids: '{seen[m.id]}' and '{m.name}' share id {m.id}; "
+                                 "expected each mesh's id unique in the scene")
+            seen[m.id] = m.name
+        labels = {label: i + 1 for i, label in enumerate(sorted({m.label for m in self._meshes} - {""}))}
+        return {"instances": [{"id": m.id, "name": m.name, "label": m.label} for m in self._meshes],
+                "labels": {"": 0, **labels}}
 
     def material_kinds(self) -> frozenset[str]:
         """The material kinds ("opaque", "skin", "transparent") the scene's parts are drawn with."""
@@ -787,9 +1022,9 @@ def _key_path(path: str, key: str) -> str:
 
 _TOP_KEYS = ("rawk_scene", "camera", "ambient", "background", "materials", "meshes", "lights",
              "settings")
-_CAMERA_KEYS = ("position", "target", "up", "fov_y", "near", "far")
+_CAMERA_KEYS = CAMERA_KEYS
 _MATERIAL_KEYS = ("albedo", "specular", "specular_power", "kind", "opacity", "texture")
-_MESH_KEYS = ("material", "transform", "dynamic", "name")
+_MESH_KEYS = ("material", "transform", "dynamic", "name", "id", "label")
 _LIGHT_KEYS = {
     "point": ("type", "position", "color", "intensity", "radius", "shadows"),
     "ellipsoid": ("type", "position", "radii", "rotation", "color", "intensity", "shadows"),
@@ -866,9 +1101,8 @@ class _Loader:
 
         camera = None
         if "camera" in top:
-            fields = self.object(top["camera"], "$.camera", required=("position", "target"),
-                                 optional=_CAMERA_KEYS[2:])
-            camera = self.build(Camera, "$.camera", **fields)
+            fields = self.object(top["camera"], "$.camera", optional=_CAMERA_KEYS)
+            camera = self.build(camera_from_spec, "$.camera", spec=fields)
         colours = {k: self.check(_vector(3, _non_negative), top[k], f"$.{k}")
                    for k in ("ambient", "background") if k in top}
         settings = {}
@@ -884,13 +1118,19 @@ class _Loader:
                                      f"{_show(raw_materials)}")
         materials = {name: self.material(spec, _key_path("$.materials", name), name)
                      for name, spec in raw_materials.items()}
-        instances = [self.mesh(spec, f"$.meshes[{i}]", materials)
+        instances = [self.mesh(spec, f"$.meshes[{i}]", materials, i)
                      for i, spec in enumerate(self.sequence(top.get("meshes", []), "$.meshes"))]
         lights = [self.light(spec, f"$.lights[{i}]")
                   for i, spec in enumerate(self.sequence(top.get("lights", []), "$.lights"))]
 
         scene = Scene(camera=camera, settings=settings, **colours)
-        for instance in instances:
+        owners: dict[int, int] = {}
+        for i, instance in enumerate(instances):
+            if instance.id in owners:
+                self.fail(f"$.meshes[{i}].id", f"expected an id unique in the scene, got "
+                          f"{instance.id}, the id of $.meshes[{owners[instance.id]}] (a mesh "
+                          "without \"id\" takes its index)")
+            owners[instance.id] = i
             scene._append(scene._meshes, instance)
         for light in lights:
             scene._append(scene._lights, light)
@@ -913,7 +1153,7 @@ class _Loader:
         except Exception as e:  # Pillow raises many types for unreadable or hostile images
             self.fail(path, f"expected a readable image file, '{rel}' failed: {e}")
 
-    def mesh(self, spec: Any, path: str, materials: dict[str, Material]) -> MeshInstance:
+    def mesh(self, spec: Any, path: str, materials: dict[str, Material], index: int) -> MeshInstance:
         if not isinstance(spec, dict):
             self.fail(path, f"expected an object, got {_show(spec)}")
         if ("primitive" in spec) == ("path" in spec):
@@ -960,7 +1200,8 @@ class _Loader:
             transform = self.transform(spec["transform"], f"{path}.transform")
         return self.build(MeshInstance, path, parts=parts, transform=transform, material=material,
                           dynamic=spec.get("dynamic", False),
-                          name=spec.get("name", default_name))
+                          name=spec.get("name", default_name), id=spec.get("id", index),
+                          label=spec.get("label", ""))
 
     def transform(self, spec: Any, path: str) -> np.ndarray:
         parts = ("translation", "rotation", "scale")

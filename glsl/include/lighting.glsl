@@ -17,7 +17,11 @@ float blinn_phong(float n_dot_h, float power) {
     return n_dot_h > 0.0 ? pow(n_dot_h, power) : 0.0;
 }
 
-// p, n, c in view space; to_unit maps a view-space offset from c into the unit sphere.
+// An orthographic camera's view direction (towards it) in the space p is given in; zero for
+// a perspective camera, whose direction is towards the eye at the origin of that space.
+uniform vec3 u_ortho_view;
+
+// p, n, c in view space (or any space with the eye at the origin); to_unit maps a view-space offset from c into the unit sphere.
 // Returns false when the light does not reach p (outside its ellipsoid or facing away).
 bool light_terms(vec3 p, vec3 n, float power, vec3 c, mat3 to_unit, out LightTerms t) {
     vec3 u = to_unit * (p - c);
@@ -30,7 +34,8 @@ bool light_terms(vec3 p, vec3 n, float power, vec3 c, mat3 to_unit, out LightTer
     vec3 l = dist > 0.0 ? to_light / dist : n;
     float n_dot_l = dot(n, l);
     if (!(n_dot_l > 0.0)) return false;
-    vec3 h = l + normalize(-p);              // p is never the eye: depth > 0
+    // p is never the eye: depth > 0
+    vec3 h = l + (dot(u_ortho_view, u_ortho_view) > 0.0 ? u_ortho_view : normalize(-p));
     float h_len = length(h);
     // l == -v leaves the half vector undefined; no highlight there.
     float n_dot_h = h_len > 0.0 ? dot(n, h) / h_len : 0.0;

@@ -6,8 +6,10 @@
 // and each tap counts only as far as it lies on the centre's tangent plane, so nothing
 // scatters across a depth discontinuity.
 // ---------------------------------------------------------------------------------------
+#include "view.glsl"
+
 uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
-uniform vec2 u_pixel_size;    // view-space extent of one pixel per unit of depth (x, y)
+uniform vec2 u_pixel_size;    // view-space extent of one pixel per unit of view_scale(depth) (x, y)
 uniform float u_guard;        // metres off the centre's tangent plane where a tap stops counting
 
 // Depth at texel p, 0 (nothing hit) outside the viewport.
@@ -37,7 +39,7 @@ vec2 sss_slope(ivec2 p, float d) {
 // is the foreshortening that Jimenez' kernel width alpha / (d + beta |grad d|) bounds with
 // a sum (beta = 1 in pixel units makes his form at most sqrt(2) narrower than this).
 vec2 sss_pixels_per_metre(float d, vec2 slope) {
-    vec2 lateral = d * u_pixel_size;
+    vec2 lateral = view_scale(d) * u_pixel_size;
     return inversesqrt(lateral * lateral + slope * slope);
 }
 

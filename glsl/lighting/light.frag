@@ -5,6 +5,7 @@
 //   with SHADOWS each term is weighted by the light's ESM visibility.
 // ---------------------------------------------------------------------------------------
 #include "lighting.glsl"
+#include "view.glsl"
 #if SHADOWS
 #include "shadow.glsl"
 uniform mat3 u_view_to_world;   // rotation part of the inverse view matrix
@@ -15,7 +16,6 @@ flat in vec2 g_shadow;          // (first layer, extent)
 uniform sampler2D s_normal;   // xyz normal, w specular power
 uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
 uniform vec2 u_viewport;      // pixels
-uniform vec2 u_ray;           // (1/P[0][0], 1/P[1][1]): NDC -> view-space slope
 
 flat in vec3 g_center;
 flat in mat3 g_to_unit;
@@ -41,7 +41,7 @@ void main() {
     if (!(depth > 0.0)) discard;
     vec4 np = texelFetch(s_normal, texel, 0);
     vec2 ndc = gl_FragCoord.xy / u_viewport * 2.0 - 1.0;
-    vec3 p = vec3(ndc * u_ray * depth, -depth);
+    vec3 p = view_position(ndc, depth);
     LightTerms t;
     // fp16 storage leaves |n| off by up to ~3e-4, which (N.H)^n multiplies by n: renormalise.
     vec3 n = normalize(np.xyz);

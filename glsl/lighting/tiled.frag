@@ -6,6 +6,7 @@
 // More lights than one uniform block holds take one pass per block, summed by blending.
 // ---------------------------------------------------------------------------------------
 #include "lighting.glsl"
+#include "view.glsl"
 
 uniform sampler2D s_normal;   // xyz normal, w specular power
 uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
@@ -19,7 +20,6 @@ uniform int u_words;
 uniform int u_range_word;     // the word holding each tile's nonzero word range (tiled.py)
 uniform int u_tile;           // tile size, pixels
 uniform vec2 u_viewport;      // pixels
-uniform vec2 u_ray;           // (1/P[0][0], 1/P[1][1]): NDC -> view-space slope
 
 layout(location = 0) out vec4 o_light;
 #if SPECULAR_RGB
@@ -36,7 +36,7 @@ void main() {
     if (!(depth > 0.0)) return;                  // written, not discarded: no clear needed
     vec4 np = texelFetch(s_normal, texel, 0);
     vec2 ndc = gl_FragCoord.xy / u_viewport * 2.0 - 1.0;
-    vec3 p = vec3(ndc * u_ray * depth, -depth);
+    vec3 p = view_position(ndc, depth);
     vec3 n = normalize(np.xyz);                  // fp16 storage: renormalise (light.frag)
     ivec2 tile = texel / u_tile;
     uint range = texelFetch(s_masks, ivec2(tile.x, tile.y + u_range_word * u_tiles.y), 0).r;

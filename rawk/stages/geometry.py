@@ -128,7 +128,7 @@ class GeometryStage(Stage):
         # A closed mesh's back faces are culled unless the eye may be inside one of the
         # batch's instances: within its bounding sphere grown by the near plane's reach.
         eye = np.asarray(view.camera.position, np.float64)
-        reach = view.camera.near * float(np.sqrt(1.0 + view.ray[0] ** 2 + view.ray[1] ** 2))
+        reach = view.near_reach
         outside = np.linalg.norm(opaque.spheres[:, :3] - eye, axis=1) > opaque.spheres[:, 3] + reach
         stencil = None
         programs: dict[tuple[bool, bool], moderngl.Program] = {}
@@ -142,7 +142,7 @@ class GeometryStage(Stage):
                 prog = programs[variant] = io.programs.get(
                     "geometry/gbuffer.vert", "geometry/gbuffer.frag",
                     defines={"TEXTURED": variant[0], "VERTEX_COLOR": variant[1]})
-                io.uniforms(prog, u_proj=view.proj, s_albedo=0)
+                io.uniforms(prog, u_proj=view.proj, s_albedo=0, **view.view_uniforms())
                 materials[prog.glo] = None
             if batch.mesh.closed and outside[batch.first:batch.first + batch.count].all():
                 ctx.enable(moderngl.CULL_FACE)

@@ -81,7 +81,7 @@ class LightingStage(Stage):
         io.bind(prog, s_normal="gbuffer.normal", s_depth="depth")
         self._tiled.masks.use(2)                # units 0 and 1 are the G-buffer's
         io.uniforms(prog, s_masks=2, u_tiles=tiles, u_tile=s.light_tile, u_range_word=words,
-                    u_viewport=(view.width, view.height), u_ray=view.ray)
+                    u_viewport=(view.width, view.height), **view.view_uniforms())
         if "Lights" in prog:
             prog["Lights"].binding = 0
         block_words = per_block // 32
@@ -112,7 +112,7 @@ class LightingStage(Stage):
         fbo.use()
         io.uniforms(prog, u_view=view.view, u_proj=view.proj, u_near=view.camera.near,
                     u_pixel=(2.0 / view.width, 2.0 / view.height),
-                    u_viewport=(view.width, view.height), u_ray=view.ray)
+                    u_viewport=(view.width, view.height), **view.view_uniforms())
         io.bind(prog, s_normal="gbuffer.normal", s_depth="depth")
         if io.settings.light_bounds != "fullscreen":   # tiled: the shadowed lights' boxes
             ctx.enable(moderngl.DEPTH_TEST)

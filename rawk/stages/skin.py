@@ -165,6 +165,7 @@ class SkinStage(Stage):
             discard=self.mask == "discard",
             defines={"MASK_DISCARD": self.mask == "discard", "SKIN_ID": SKIN_ID, "SPECULAR_RGB": rgb},
             uniforms={"u_pixel_size": (2.0 / (view.proj[0, 0] * view.width), 2.0 / (view.proj[1, 1] * view.height)),
+                      "u_orthographic": float(view.orthographic),
                       "u_guard": s.get("sss.width"), "u_ambient": tuple(io.scene.ambient)},
             samplers=samplers)
         # Taps fall between texels: the skin targets are read bilinearly, clamped at the edge.

@@ -121,6 +121,7 @@ class TransparentStage(Stage):
         self._lights.use(1)
         eye = np.asarray(view.camera.position, np.float64)
         io.uniforms(prog, u_view_proj=view.proj @ view.view, u_eye=tuple(map(float, eye)),
+                    u_view_z=tuple(map(float, view.view[2])), **view.view_uniforms(world=True),
                     u_ambient=tuple(io.scene.ambient), s_albedo=0, s_lights=1, s_shadow=2,
                     u_shadow_res=float(pool.resolution if pool else 1), u_esm_k=s.shadow.esm_k,
                     u_bias=s.shadow.bias)
@@ -145,7 +146,10 @@ class TransparentStage(Stage):
         items = [it for it in io.gpu.items if it.kind == "transparent"]
         eye = np.asarray(view.camera.position, np.float64)
         if not wboit:   # back to front by distance to the camera, every frame
-            items.sort(key=lambda it: -np.linalg.norm(it.sphere[:3] - eye))
+            if view.orthographic:    # parallel rays: by view depth
+                items.sort(key=lambda it: float(view.view[2, :3] @ it.sphere[:3]))
+            else:
+                items.sort(key=lambda it: -np.linalg.norm(it.sphere[:3] - eye))
         prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
                                defines={"WBOIT": wboit, "OPAQUE": False, "PER_ROW": PER_ROW})
         ranges = self._begin(io, prog, items)
