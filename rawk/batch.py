@@ -40,7 +40,7 @@ from tqdm import tqdm
 from .errors import ContextError, RawkError, SceneError, SettingsError, install_hint
 from .outputs import write_all
 from .renderer import OUTPUTS as FRAME_OUTPUTS, Frame, Renderer
-from .scene import Camera, FieldError, Scene, _JsonObject
+from .scene import CAMERA_KEYS, Camera, FieldError, Scene, _JsonObject, camera_from_spec
 from .settings import Settings, validate_overrides
 
 __all__ = ["MANIFEST", "FrameResult", "Job", "read_jobs", "render_many"]
@@ -121,7 +121,7 @@ def _camera(scene: Scene, overrides: Mapping[str, Any], width: int, height: int)
     if not overrides:
         return None
     base = scene.camera or scene.frame_camera(aspect=width / height)
-    return Camera(**{**{k: getattr(base, k) for k in Camera._fields}, **overrides})
+    return camera_from_spec(overrides, base)
 
 
 def _fail(what: str) -> NoReturn:
@@ -167,9 +167,9 @@ class _Reader:
         if not isinstance(camera, dict):
             _fail(f"camera: expected an object of camera fields, got {camera!r:.60}")
         for key in camera:
-            if key not in Camera._fields:
+            if key not in CAMERA_KEYS:
                 _fail(f"camera.{key}: unknown camera field; expected one of "
-                      f"{', '.join(Camera._fields)}")
+                      f"{', '.join(CAMERA_KEYS)}")
 
         spec = data["scene"]
         if isinstance(spec, (str, os.PathLike)):

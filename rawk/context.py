@@ -158,6 +158,13 @@ class RawGL:
         self._fn("glClearBufferiv", ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int))(
             0x1802, 0, ctypes.byref(ctypes.c_int(value)))   # GL_STENCIL, draw buffer 0
 
+    def clear_color_int(self, value: int, draw_buffer: int = 0) -> None:
+        """Clear one integer colour attachment of the bound framebuffer to ``value`` (glClear
+        leaves integer attachments undefined)."""
+        ints = (ctypes.c_int * 4)(value, value, value, value)
+        self._fn("glClearBufferiv", ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int))(
+            0x1800, draw_buffer, ints)   # GL_COLOR
+
     def stencil(self, enable: bool, func: int = 0x0207, ref: int = 0, mask: int = 0xFF,
                 op: tuple[int, int, int] = (0x1E00, 0x1E00, 0x1E00), write_mask: int = 0xFF) -> None:
         """Stencil test state (defaults: GL_ALWAYS, keep/keep/keep)."""

@@ -144,6 +144,10 @@ class FrameIO:
     def shared(self, name: str, default=None):
         return self._shared.get(name, default)
 
+    def writing(self, slot: str) -> bool:
+        """Whether the running stage writes ``slot`` this frame (its optional writes)."""
+        return slot in self._pipeline.running
+
     def has(self, slot: str) -> bool:
         return slot in self._pipeline.written
 
@@ -371,6 +375,8 @@ class Pipeline:
         steps = []      # (name, stage, absorbed, writes, reads)
         for stage, absorbed in plan:
             writes, reads = dict(stage.writes(settings)), set(stage.reads(settings))
+            writes.update((slot, target) for slot, target in stage.optional_writes(settings).items()
+                          if keep is not None and slot in keep)
             name = stage.name
             if absorbed is not None:   # what it reads of the first stage's is passed inside the pass
                 reads |= set(absorbed.reads(settings)) - set(writes)

@@ -35,7 +35,7 @@ import numpy as np
 import trimesh
 
 from .errors import ContextError
-from .renderer import Frame
+from .renderer import Frame, frame_meta, semantic_from_instance
 from .scene import Camera, Light, Material, Scene
 from .settings import Settings
 
@@ -214,6 +214,7 @@ class _Triangles:
     facing: np.ndarray      # (T,) +1, or −1 where the world matrix mirrors (winding flips)
     material: np.ndarray    # (T,) index into materials
     materials: list[Material]
+    instance: np.ndarray    # (T,) the MeshInstance id
 
     @classmethod
     def of(cls, scene: Scene, blended: bool = False) -> _Triangles | None:
@@ -235,14 +236,14 @@ class _Triangles:
                           else g.colors.astype(np.float64)[idx])
                 facing = np.full(len(idx), -1.0 if np.linalg.det(m[:3, :3]) < 0 else 1.0)
                 rows.append((corners, normals, texcoords, colors, facing,
-                             np.full(len(idx), len(materials))))
+                             np.full(len(idx), len(materials)), np.full(len(idx), instance.id)))
                 materials.append(material)
         if not rows:
             return None
-        corners, normals, texcoords, colors, facing, index = (np.concatenate(c)
-                                                              for c in zip(*rows))
+        corners, normals, texcoords, colors, facing, index, ids = (np.concatenate(c)
+                                                                   for c in zip(*rows))
         return cls(corners[:, 0], corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0],
-                   normals, texcoords, colors, facing, index, materials)
+                   normals, texcoords, colors, facing, index, materials, ids.astype(np.int32))
 
     def scale(self) -> float:
         """The bounding-box diagonal of all triangles."""
@@ -546,7 +547,9 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
     supply only ``exposure`` and ``tonemap`` for ``frame.color``: nothing here is
     approximated. Blended parts are composited per pixel; skin scatters with d'Eon's profile
     (see the module docstring). ``frame.hdr`` is the radiance, ``frame.depth`` the linear view depth
-    (inf where no surface lies within [near, far]).
+    (inf where no surface lies within [near, far]); ``normal``, ``albedo``, ``instance`` and
+    ``semantic`` are those of the nearest opaque or skin surface, as on the GPU, and ``meta``
+    the frame's camera and tables.
     """
     start = time.perf_counter()
     for name, value in (("width", width), ("height", height)):   # as Renderer checks them
@@ -557,6 +560,8 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
     origins, dirs = _primary_rays(camera, width, height)
     hdr = np.tile(np.asarray(scene.background, np.float64), (width * height, 1))
     depth = np.full(width * height, np.inf)
+    normal, albedo = np.zeros((width * height, 3)), np.zeros((width * height, 3))
+    instance = np.full(width * height, -1, np.int32)
 
     tris, glass = _Triangles.of(scene), _Triangles.of(scene, blended=True)
     caster = None
@@ -571,6 +576,7 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
                               origins[hit])
         hdr[hit], diffuse = _shade(scene, surface, tiles[hit], caster, SHADOW_OFFSET * scale)
         depth[hit] = t[hit]
+        normal[hit], albedo[hit], instance[hit] = surface.normals, surface.albedo, tris.instance[k[hit]]
         skin = np.array([m.kind == "skin" for m in tris.materials])[tris.material[k[hit]]]
         if skin.any():
             _scatter_skin(hdr, diffuse, surface.points, hit, skin, depth, camera, width, height,
@@ -584,5 +590,10 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
     stats = {"stages": ["reference"], "cpu_ms": (time.perf_counter() - start) * 1e3,
              "renderer": "rawk.reference (numpy float64)",
              "ray_caster": "embree" if isinstance(caster, _TrimeshCaster) else "numpy"}
+    meta = frame_meta(scene, camera, width, height)
+    instance = instance.reshape(height, width)
     return Frame(_display(hdr, settings), hdr.astype(np.float32),
-                 depth.reshape(height, width).astype(np.float32), stats)
+                 depth.reshape(height, width).astype(np.float32), stats,
+                 normal.reshape(height, width, 3).astype(np.float32),
+                 albedo.reshape(height, width, 3).astype(np.float32), instance,
+                 semantic_from_instance(instance, meta), meta)

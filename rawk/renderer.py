@@ -21,30 +21,80 @@ from .stages.base import FLIP_Y
 @dataclass
 class Frame:
     """One rendered frame. Arrays are H x W (x C), row 0 at the top; an output the render
-    was not asked for (``outputs=``) is None."""
+    was not asked for (``outputs=``) is None. The G-buffer outputs (normal, albedo,
+    instance, semantic) are of the opaque and skin surfaces: blended (transparent) objects
+    do not change them."""
     color: np.ndarray | None   # uint8 RGB, display-ready
     hdr: np.ndarray | None     # float32 linear radiance before post effects
     depth: np.ndarray | None   # float32 linear view depth, inf where nothing was hit
     stats: dict[str, Any] = field(default_factory=dict)
+    normal: np.ndarray | None = None     # float32 world-space unit normals, 0 where nothing was hit
+    albedo: np.ndarray | None = None     # float32 linear base colour, 0 where nothing was hit
+    instance: np.ndarray | None = None   # int32 MeshInstance.id, -1 where nothing was hit
+    semantic: np.ndarray | None = None   # int32 label id (meta["labels"]), -1 where nothing was hit
+    # The camera (K, poses, near/far, size, projection) and the instance/label tables.
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    def _repr_png_(self) -> bytes | None:
+        """Jupyter shows a Frame as its colour image."""
+        if self.color is None:
+            return None
+        import io
+
+        from PIL import Image
+        buf = io.BytesIO()
+        Image.fromarray(self.color).save(buf, format="PNG")
+        return buf.getvalue()
 
 
-_NUMPY = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}
+_NUMPY = {"f1": np.uint8, "f2": np.float16, "f4": np.float32, "i4": np.int32}
 
 
-# The targets a Frame holds, with the channels kept of each.
-_OUTPUTS = (("color", 3), ("hdr", 3), ("depth", 1))
-OUTPUTS = tuple(name for name, _ in _OUTPUTS)
+# Each output: the target it is read from and the channels kept of it.
+_OUTPUTS = {"color": ("color", 3), "hdr": ("hdr", 3), "depth": ("depth", 1),
+            "normal": ("gbuffer.normal", 3), "albedo": ("gbuffer.albedo", 3),
+            "instance": ("gbuffer.instance", 1), "semantic": ("gbuffer.instance", 1)}
+OUTPUTS = ("color", "hdr", "depth")                  # the default: what a frame is for viewing
+ALL_OUTPUTS = tuple(_OUTPUTS)
+# Read from the G-buffer: pipeline=forward has none.
+GBUFFER_OUTPUTS = ("normal", "albedo", "instance", "semantic")
 
 
-def _wanted(outputs) -> list[tuple[str, int]]:
-    """The (target, channels) of ``outputs``, a collection of Frame array names."""
+def _wanted(outputs) -> list[str]:
+    """``outputs``, a collection of Frame array names, checked, in ALL_OUTPUTS order."""
     if isinstance(outputs, str):
         outputs = (outputs,)
-    unknown = sorted(set(outputs) - set(OUTPUTS))
+    unknown = sorted(set(outputs) - set(ALL_OUTPUTS))
     if unknown:
         raise SettingsError(f"outputs: unknown {', '.join(map(repr, unknown))}; expected some of "
-                            f"{', '.join(OUTPUTS)}")
-    return [(name, c) for name, c in _OUTPUTS if name in outputs]
+                            f"{', '.join(ALL_OUTPUTS)}")
+    return [name for name in ALL_OUTPUTS if name in outputs]
+
+
+def _reads(wanted: list[str]) -> dict[str, int]:
+    """The targets the outputs read, each once, with the channels kept."""
+    return {_OUTPUTS[name][0]: _OUTPUTS[name][1] for name in wanted}
+
+
+def semantic_from_instance(instance: np.ndarray, table: dict[str, Any]) -> np.ndarray:
+    """The semantic image of an instance image: each id's mesh label's id, -1 stays -1."""
+    ids = np.array([m["id"] for m in table["instances"]], np.int64)
+    labels = np.array([table["labels"][m["label"]] for m in table["instances"]], np.int32)
+    order = np.argsort(ids)
+    ids, labels = ids[order], labels[order]
+    hit = instance >= 0
+    out = np.full(instance.shape, -1, np.int32)
+    if len(ids):
+        at = np.minimum(np.searchsorted(ids, instance[hit]), len(ids) - 1)
+        if not np.array_equal(ids[at], instance[hit]):
+            raise ContextError("semantic: the instance target holds an id no mesh has (a bug)")
+        out[hit] = labels[at]
+    return out
+
+
+def frame_meta(scene: Scene, camera: Camera, width: int, height: int) -> dict[str, Any]:
+    """What a dataset needs besides the images: the camera and the instance/label tables."""
+    return {"camera": camera.metadata(width, height), **scene.instance_table()}
 
 
 @dataclass(frozen=True)
@@ -95,12 +145,37 @@ def _read(pipeline: Pipeline, tex: moderngl.Texture, channels: int) -> np.ndarra
     return layout.image(out)
 
 
-def _frame(arrays: dict[str, np.ndarray], stats: dict[str, Any]) -> Frame:
-    depth = arrays.get("depth")
-    if depth is not None:
-        depth = depth[:, :, 0]
-    hdr = arrays.get("hdr")
-    return Frame(arrays.get("color"), None if hdr is None else hdr.astype(np.float32, copy=False), depth, stats)
+@dataclass(frozen=True)
+class _Context:
+    """What turns a frame's targets into its outputs, fixed when it is drawn."""
+    wanted: tuple[str, ...]
+    view: View
+    meta: dict[str, Any]
+
+
+def _frame(arrays: dict[str, np.ndarray], stats: dict[str, Any], context: _Context) -> Frame:
+    """The Frame of the targets read back (by slot)."""
+    out: dict[str, np.ndarray] = {}
+    for name in context.wanted:
+        raw = arrays[_OUTPUTS[name][0]]
+        if name in ("depth", "instance", "semantic"):
+            raw = raw[:, :, 0]
+        if name == "hdr":
+            raw = raw.astype(np.float32, copy=False)
+        elif name == "normal":
+            # View-space rows to world space (the view's rotation is orthonormal: n_w = R^T n_v),
+            # renormalised after fp16 storage; zeros (nothing hit) stay zero.
+            n = raw.astype(np.float64) @ context.view.view[:3, :3]
+            length = np.linalg.norm(n, axis=2, keepdims=True)
+            raw = np.divide(n, length, out=np.zeros_like(n), where=length > 0).astype(np.float32)
+        elif name == "albedo":
+            raw = raw.astype(np.float32)
+        elif name == "semantic":
+            raw = semantic_from_instance(raw, context.meta)
+        out[name] = raw
+    return Frame(out.get("color"), out.get("hdr"), out.get("depth"), stats,
+                 out.get("normal"), out.get("albedo"), out.get("instance"), out.get("semantic"),
+                 context.meta)
 
 
 class _Kept:
@@ -143,7 +218,7 @@ class Renderer:
                 self.ctx.release()
             raise
         # submit()/result(): frames whose readback is under way, and pixel buffers to reuse.
-        self._in_flight: deque[tuple[dict[str, Any], list[tuple[str, moderngl.Buffer, _Layout]]]]
+        self._in_flight: deque[tuple[dict[str, Any], list[tuple[str, moderngl.Buffer, _Layout]], _Context]]
         self._in_flight = deque()
         self._spare: list[moderngl.Buffer] = []
         # Per-frame results kept while their inputs are unchanged (effective_settings, view).
@@ -198,16 +273,31 @@ class Renderer:
     def gpu_bytes(self) -> int:
         return self.pipeline.nbytes
 
+    def _context(self, scene: Scene, camera: Camera | None, wanted: list[str]) -> _Context:
+        gbuffer = [name for name in wanted if name in GBUFFER_OUTPUTS]
+        if gbuffer and self.effective_settings(scene).pipeline != "prepass":
+            raise SettingsError(f"outputs: {', '.join(gbuffer)} are read from the G-buffer, which "
+                                "pipeline=forward has none of; expected pipeline=prepass")
+        if "instance" in wanted or "semantic" in wanted:
+            scene.check_ids()
+        view = self.view(scene, camera)
+        return _Context(tuple(wanted), view, frame_meta(scene, view.camera, self.width, self.height))
+
     def render(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> Frame:
-        """Render ``scene`` and read colour, HDR radiance and depth back to numpy; ``outputs``
-        names the ones to read (the others are None: a 1080p HDR image is 25 MB of reads)."""
+        """Render ``scene`` and read the ``outputs`` back to numpy (default colour, HDR
+        radiance and depth; any of ALL_OUTPUTS). Only those are drawn and read (the others
+        are None: a 1080p HDR image is 25 MB of reads, and the instance target exists only
+        for the instance and semantic outputs)."""
         wanted = _wanted(outputs)
-        stats = self._draw(scene, camera, [name for name, _ in wanted])
-        arrays = {name: _read(self.pipeline, _source(self.pipeline, name), channels) for name, channels in wanted}
+        context = self._context(scene, camera, wanted)
+        reads = _reads(wanted)
+        stats = self._draw(scene, camera, list(reads))
+        arrays = {slot: _read(self.pipeline, _source(self.pipeline, slot), channels)
+                  for slot, channels in reads.items()}
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
         stats["gpu_bytes"] = self.gpu_bytes     # with the readback's own target
-        return _frame(arrays, stats)
+        return _frame(arrays, stats, context)
 
     def submit(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> None:
         """Draw a frame and queue its readback into pixel-buffer objects, without waiting
@@ -216,9 +306,11 @@ class Renderer:
         equal :meth:`render`'s; their ``gpu_ms`` are those of the newest frame the GPU has
         finished (as :meth:`draw`'s), since waiting for this frame's would stall."""
         wanted = _wanted(outputs)
-        stats = self._draw(scene, camera, [name for name, _ in wanted])
+        context = self._context(scene, camera, wanted)
+        slots = _reads(wanted)
+        stats = self._draw(scene, camera, list(slots))
         reads = []
-        for name, channels in wanted:
+        for name, channels in slots.items():
             tex = _source(self.pipeline, name)
             layout = _Layout.of(tex, channels)
             buf = next((b for b in self._spare if b.size == layout.nbytes), None)
@@ -230,13 +322,13 @@ class Renderer:
             layout.read(self.pipeline.framebuffer((tex,), None), buf)
             reads.append((name, buf, layout))
         stats["gpu_bytes"] = self.gpu_bytes
-        self._in_flight.append((stats, reads))
+        self._in_flight.append((stats, reads, context))
 
     def result(self) -> Frame:
         """The oldest submitted frame, mapping its pixel buffers (waits only for its own copy)."""
         if not self._in_flight:
             raise ContextError("Renderer.result: no submitted frame is waiting")
-        stats, reads = self._in_flight.popleft()
+        stats, reads, context = self._in_flight.popleft()
         arrays = {}
         for name, buf, layout in reads:
             out = layout.empty()
@@ -249,11 +341,11 @@ class Renderer:
             buf.release()
         del self._spare[2 * len(_OUTPUTS):]
         stats["gpu_ms"] = dict(self.pipeline.timers.last)
-        return _frame(arrays, stats)
+        return _frame(arrays, stats, context)
 
     def close(self) -> None:
         """Free every GL object (and the context, if this renderer made it)."""
-        for buf in self._spare + [b for _, reads in self._in_flight for _, b, _ in reads]:
+        for buf in self._spare + [b for _, reads, _ in self._in_flight for _, b, _ in reads]:
             buf.release()
         self._spare, self._in_flight = [], deque()
         if self.pipeline is not None:

@@ -571,8 +571,7 @@ def camera_from_spec(spec: Mapping[str, Any], base: Camera | None = None) -> Cam
     fields.update(spec)
     for key in ("position", "target"):
         if key not in fields:
-            raise FieldError("camera", key, "missing: expected 'position' and 'target', or "
-                             "'cam_to_world'")
+            raise SceneError(f"camera: missing required key '{key}' (or give 'cam_to_world')")
     return Camera(**fields)
 
 
@@ -894,17 +893,19 @@ class Scene(Versioned):
             self._derived_stamp = stamp
         return self._derived_value
 
-    def instance_table(self) -> dict[str, Any]:
-        """The ``instance`` and ``semantic`` outputs' tables: each mesh's id, name and label,
-        and the label ids (1, 2, ... in sorted order; 0 is a mesh without a label). Raises
-        SceneError when two meshes share an id (ids are checked again here: they can be
-        assigned after the meshes were added)."""
+    def check_ids(self) -> None:
+        """Raise SceneError when two meshes share an id (an id may be assigned after its
+        mesh was added, so renders that write instance ids check again)."""
         seen: dict[int, str] = {}
         for m in self._meshes:
             if m.id in seen:
                 raise SceneError(f"mesh ids: '{seen[m.id]}' and '{m.name}' share id {m.id}; "
                                  "expected each mesh's id unique in the scene")
             seen[m.id] = m.name
+
+    def instance_table(self) -> dict[str, Any]:
+        """The ``instance`` and ``semantic`` outputs' tables: each mesh's id, name and label,
+        and the label ids (1, 2, ... in sorted order; 0 is a mesh without a label)."""
         labels = {label: i + 1 for i, label in enumerate(sorted({m.label for m in self._meshes} - {""}))}
         return {"instances": [{"id": m.id, "name": m.name, "label": m.label} for m in self._meshes],
                 "labels": {"": 0, **labels}}
@@ -1101,7 +1102,10 @@ class _Loader:
 
         camera = None
         if "camera" in top:
-            fields = self.object(top["camera"], "$.camera", optional=_CAMERA_KEYS)
+            posed = isinstance(top["camera"], dict) and "cam_to_world" in top["camera"]
+            placement = () if posed else ("position", "target")
+            fields = self.object(top["camera"], "$.camera", required=placement,
+                                 optional=tuple(k for k in _CAMERA_KEYS if k not in placement))
             camera = self.build(camera_from_spec, "$.camera", spec=fields)
         colours = {k: self.check(_vector(3, _non_negative), top[k], f"$.{k}")
                    for k in ("ambient", "background") if k in top}

@@ -249,7 +249,7 @@ def test_scene_file_cameras(tmp_path):
     ({"projection": "orthographic", "K": K.tolist(), "position": [0, 0, 1], "target": [0, 0, 0]},
      "$.camera.K", "orthographic"),
     ({"fx": 3, "position": [0, 0, 1], "target": [0, 0, 0]}, "$.camera.fx", "unknown key"),
-    ({"near": 1}, "$.camera.position", "cam_to_world"),
+    ({"near": 1}, "$.camera", "missing required key 'position'"),
 ])
 def test_scene_file_camera_errors(camera, where, expected):
     with pytest.raises(rawk.SceneError) as e:

@@ -23,6 +23,10 @@ layout(location = 0) out vec4 o_normal;    // xyz view-space normal, w specular 
 layout(location = 1) out vec4 o_albedo;    // rgb linear albedo, a material id
 layout(location = 2) out vec4 o_specular;  // rgb specular colour
 layout(location = 3) out float o_depth;    // linear view depth (> 0; 0 = nothing hit)
+#if IDS
+flat in int v_instance;
+layout(location = 4) out int o_instance;   // the MeshInstance id (-1 where nothing was hit)
+#endif
 
 void main() {
     vec3 n = v_normal;
@@ -41,6 +45,9 @@ void main() {
 #endif
     o_albedo = vec4(albedo, u_material);
     o_specular = vec4(v_specular.rgb, 1.0);
+#if IDS
+    o_instance = v_instance;
+#endif
     // 1/w from the rasteriser is the view depth of a perspective projection, exact to fp32;
     // interpolating -v_position.z over a kilometre-wide triangle is off by ~2e-4. An
     // orthographic w is 1, and -v_position.z is linear in screen space there: exact too.

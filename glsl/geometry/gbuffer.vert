@@ -12,6 +12,10 @@ in vec4 i_model_view0, i_model_view1, i_model_view2, i_model_view3;   // columns
 in vec4 i_normal0, i_normal1, i_normal2;   // normal-matrix columns (w unused)
 in vec4 i_albedo;                           // rgb albedo, a mirrored flag
 in vec4 i_specular;                         // rgb specular colour, a power
+#if IDS
+in int i_instance;                          // the MeshInstance id (i_normal0.w's bits)
+flat out int v_instance;
+#endif
 
 out vec3 v_position;
 out vec3 v_normal;
@@ -32,6 +36,9 @@ void main() {
     v_albedo = i_albedo.rgb;
     v_mirrored = int(i_albedo.a);
     v_specular = i_specular;
+#if IDS
+    v_instance = i_instance;
+#endif
     vec4 p = model_view * vec4(in_position, 1.0);
     v_position = p.xyz;
     v_normal = normal_matrix * in_normal;

@@ -23,6 +23,7 @@ FORMATS: dict[str, tuple[int, str, int]] = {
     "rgba16f": (4, "f2", 8),
     "rgba32f": (4, "f4", 16),
     "r32f": (1, "f4", 4),
+    "r32i": (1, "i4", 4),
     "depth24": (1, "depth", 4),
     "depth24s8": (1, "depth", 4),   # depth + an 8-bit stencil (material ids, RawK)
 }
@@ -61,6 +62,12 @@ class Stage:
         return ()
 
     def writes(self, settings: "Settings") -> Mapping[str, Target]:
+        return {}
+
+    def optional_writes(self, settings: "Settings") -> Mapping[str, Target]:
+        """Targets this stage writes only when the caller reads them (Pipeline.run's
+        ``keep``): nothing is allocated or drawn for them otherwise. ``io.writing(slot)``
+        says, while executing, whether one is wanted this frame."""
         return {}
 
     def needed(self, scene: "Scene", settings: "Settings") -> bool:

@@ -20,15 +20,19 @@ GL_ALWAYS, GL_KEEP, GL_REPLACE = 0x0207, 0x1E00, 0x1E01
 
 
 # Per instance, INSTANCE_VEC4S vec4 vertex attributes (divisor 1) of one buffer, in this
-# order: model-view columns 0-3, normal-matrix columns 0-2 (w unused), albedo + mirrored
-# flag, specular + power. GL 3.3 has no base instance, so each batch's vertex array binds
+# order: model-view columns 0-3, normal-matrix columns 0-2 (w unused but the first's, which
+# holds the MeshInstance id's int32 bits: read as an integer attribute, it stays exact),
+# albedo + mirrored flag, specular + power. GL 3.3 has no base instance, so each batch's vertex array binds
 # them at its first instance's offset (nine texel fetches per vertex from a texture instead
 # made the pass ~12 % slower on llvmpipe at 32x32).
 INSTANCE_ATTRS = ("i_model_view0", "i_model_view1", "i_model_view2", "i_model_view3",
                   "i_normal0", "i_normal1", "i_normal2", "i_albedo", "i_specular")
 INSTANCE_VEC4S = len(INSTANCE_ATTRS)
 INSTANCE_BYTES = INSTANCE_VEC4S * 16
+INSTANCE_ID_VEC4 = INSTANCE_ATTRS.index("i_normal0")   # its w is the id: offset 16 * this + 12
 MIN_INSTANCES = 64
+# The instance output's value where nothing was hit.
+NO_INSTANCE = -1
 
 
 class GeometryStage(Stage):
@@ -53,6 +57,10 @@ class GeometryStage(Stage):
     def writes(self, settings):
         return self.OUTPUTS
 
+    def optional_writes(self, settings):
+        # The MeshInstance id of each pixel: exact integers, nothing blends or filters them.
+        return {"gbuffer.instance": Target("r32i")}
+
     @property
     def nbytes(self) -> int:
         return self._buffer.size if self._buffer is not None else 0
@@ -75,6 +83,8 @@ class GeometryStage(Stage):
         if self._staged is not opaque:          # new items: materials, flags and batches, once
             self._staging = np.zeros((n, INSTANCE_VEC4S, 4), np.float32)
             self._staging[:, 7:9] = opaque.materials
+            ids = np.array([it.instance.id for it in opaque.items], np.int32)
+            self._staging[:, INSTANCE_ID_VEC4, 3] = ids.view(np.float32)
             self._staged = opaque
             self._drop_vaos()
         data, view = self._staging, io.view.view
@@ -105,6 +115,10 @@ class GeometryStage(Stage):
                 if name in prog:
                     vao.bind(prog[name].location, "f", self._buffer, "4f", divisor=1,
                              offset=batch.first * INSTANCE_BYTES + 16 * k, stride=INSTANCE_BYTES)
+            if "i_instance" in prog:
+                vao.bind(prog["i_instance"].location, "i", self._buffer, "1i", divisor=1,
+                         offset=batch.first * INSTANCE_BYTES + 16 * INSTANCE_ID_VEC4 + 12,
+                         stride=INSTANCE_BYTES)
             self._vaos[key] = vao
         return vao
 
@@ -113,11 +127,18 @@ class GeometryStage(Stage):
         # Cleared: depth (0 = nothing hit), the material id in albedo.a and the z/stencil.
         # Every read of normal and specular is at a pixel drawn this frame (depth > 0 or a
         # skin id), so they are not: the clear cost as much as the draw (write_rate.py).
-        clear = io.framebuffer(["gbuffer.albedo", "depth"], "zbuffer")
+        # The caller reading the normals (the normal output) gets zeros where nothing was hit.
+        cleared = ["gbuffer.albedo", "depth"] + ["gbuffer.normal"] * ("gbuffer.normal" in io.live)
+        clear = io.framebuffer(cleared, "zbuffer")
         clear.use()
         clear.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         io.clear_stencil(MATERIAL_ID["opaque"])
-        fbo = io.framebuffer(["gbuffer.normal", "gbuffer.albedo", "gbuffer.specular", "depth"], "zbuffer")
+        ids = io.writing("gbuffer.instance")
+        if ids:
+            io.framebuffer(["gbuffer.instance"]).use()
+            gl.clear_color_int(NO_INSTANCE)
+        colors = ["gbuffer.normal", "gbuffer.albedo", "gbuffer.specular", "depth"]
+        fbo = io.framebuffer(colors + ["gbuffer.instance"] * ids, "zbuffer")
         fbo.use()
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
@@ -141,7 +162,7 @@ class GeometryStage(Stage):
             if prog is None:                    # this frame's uniforms, once per program
                 prog = programs[variant] = io.programs.get(
                     "geometry/gbuffer.vert", "geometry/gbuffer.frag",
-                    defines={"TEXTURED": variant[0], "VERTEX_COLOR": variant[1]})
+                    defines={"TEXTURED": variant[0], "VERTEX_COLOR": variant[1], "IDS": ids})
                 io.uniforms(prog, u_proj=view.proj, s_albedo=0, **view.view_uniforms())
                 materials[prog.glo] = None
             if batch.mesh.closed and outside[batch.first:batch.first + batch.count].all():
