@@ -9,14 +9,22 @@ A job is one frame, one JSON object a line (blank lines are ignored)::
 
 - ``scene``: a scene file, relative to the jobs file (to ``base_dir`` for in-memory jobs),
   or an inline scene object (its mesh and texture paths relative to the same folder).
-- ``out`` (.png colour), ``hdr`` and ``depth`` (.npy or .exr): at least one, relative to the
-  output folder and inside it; no two jobs may write the same file.
-- ``camera``: fields replacing those of the scene's camera (or of its auto-framed one).
+- ``out`` (.png colour), ``hdr`` (.npy or .exr), ``depth`` (.npy, .exr, or .png: uint16
+  millimetres, 0 where nothing was hit or past 65.535 m), ``normal`` and ``albedo`` (.npy or
+  .exr), ``instance`` and ``semantic`` (.npy int32, or .png: the int16 bits, 65535 = -1):
+  at least one, relative to the output folder and inside it; no two jobs may write the same
+  file. Only the outputs a job names are rendered and read back.
+- ``camera``: fields replacing those of the scene's camera (or of its auto-framed one), as
+  a scene file's camera takes them: ``K`` and ``cam_to_world`` (with ``convention``)
+  replace the placement and the projection; ``"projection": "orthographic"`` with
+  ``view_height``.
 - ``settings``: dotted-key overrides over the batch's settings (which are over the scene
   file's ``"settings"`` as usual: scene settings sit under every explicit choice).
 - ``width``/``height``: the frame size, else the batch's defaults.
 
-Each finished frame appends a line to ``DIR/manifest.jsonl``; a re-run skips a job whose
+Each finished frame appends a line to ``DIR/manifest.jsonl`` (its files, the camera: K,
+cam_to_world and world_to_cam in OpenCV and OpenGL axes, near, far, size, projection; the
+instance and label tables; the EGL device and how it was chosen); a re-run skips a job whose
 entry has the same key (a hash of the job line, the scene file's bytes and the effective
 settings) and whose files all exist.
 """
@@ -30,7 +38,7 @@ import os
 import time
 from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path, PurePosixPath
 from typing import Any, NoReturn
@@ -38,7 +46,8 @@ from typing import Any, NoReturn
 from tqdm import tqdm
 
 from .errors import ContextError, RawkError, SceneError, SettingsError, install_hint
-from .outputs import write_all
+from .devices import Choice, egl_device_for
+from .outputs import DEPTH_PNG_SCALE, FILE_TYPES, for_file, write_all
 from .renderer import OUTPUTS as FRAME_OUTPUTS, Frame, Renderer
 from .scene import CAMERA_KEYS, Camera, FieldError, Scene, _JsonObject, camera_from_spec
 from .settings import Settings, validate_overrides
@@ -46,10 +55,10 @@ from .settings import Settings, validate_overrides
 __all__ = ["MANIFEST", "FrameResult", "Job", "read_jobs", "render_many"]
 
 MANIFEST = "manifest.jsonl"
-JOB_KEYS = ("scene", "out", "hdr", "depth", "camera", "settings", "width", "height")
-# Output key -> the Frame array it holds and the file types that can hold it.
-OUTPUTS = {"out": ("color", (".png",)), "hdr": ("hdr", (".npy", ".exr")),
-           "depth": ("depth", (".npy", ".exr"))}
+# Output key -> the Frame array it holds and the file types that can hold it: "out" is the
+# colour, every other key is the Frame output of its name.
+OUTPUTS = {("out" if name == "color" else name): (name, FILE_TYPES[name]) for name in FILE_TYPES}
+JOB_KEYS = ("scene", *OUTPUTS, "camera", "settings", "width", "height")
 # A frame whose worker died this often fails the batch: the frame itself may be the killer.
 MAX_ATTEMPTS = 3
 _MAX_LISTED = 20   # invalid lines listed in one error
@@ -84,6 +93,8 @@ class FrameResult:
     worker: str
     stats: dict[str, Any]       # Frame.stats plus "ms", the worker's wall time for the job
     frame: Frame | None = None  # only when render_many has no output folder
+    egl_device: dict[str, Any] = field(default_factory=dict)   # devices.Choice.as_dict()
+    meta: dict[str, Any] = field(default_factory=dict)   # Frame.meta: camera, instance/label tables
 
 
 # --------------------------------------------------------------------------- reading jobs
@@ -207,10 +218,11 @@ class _Reader:
         if not self.want_outputs:
             if found:
                 _fail(f"{', '.join(found)}: no output folder was given, so frames are returned, "
-                      "not written; leave out 'out', 'hdr' and 'depth'")
+                      f"not written; leave out {', '.join(repr(k) for k in OUTPUTS)}")
             return {}
         if not found:
-            _fail("expected at least one output: 'out' (.png), 'hdr' or 'depth' (.npy or .exr)")
+            listed = ", ".join(f"'{k}' ({' or '.join(t)})" for k, (_, t) in OUTPUTS.items())
+            _fail(f"expected at least one output: {listed}")
         for key, rel in found.items():
             suffixes = OUTPUTS[key][1]
             if not isinstance(rel, str) or PurePosixPath(rel).suffix.lower() not in suffixes:
@@ -293,8 +305,10 @@ class _Session:
     """
 
     def __init__(self, out_dir: Path | None, gpu: int | None, worker: str) -> None:
-        self.renderer = Renderer(gpu=gpu)
-        self.out_dir, self.device, self.worker = out_dir, gpu or 0, worker
+        # ``gpu``: a CUDA index, matched to its EGL device (devices.egl_device_for).
+        self.choice: Choice = egl_device_for(gpu)
+        self.renderer = Renderer(gpu=self.choice.index)
+        self.out_dir, self.device, self.worker = out_dir, self.choice.index or 0, worker
         self.gl_renderer = self.renderer.ctx.info["GL_RENDERER"]
         self.scenes: dict[str, Scene] = {}
         self.settings: dict[str, Settings] = {}
@@ -326,13 +340,15 @@ class _Session:
             outputs = {}
             if self.out_dir is not None:
                 outputs = {k: self.out_dir / rel for k, rel in job.outputs.items()}
-                write_all({path: getattr(frame, OUTPUTS[k][0]) for k, path in outputs.items()})
+                write_all({path: for_file(OUTPUTS[k][0], path, getattr(frame, OUTPUTS[k][0]))
+                           for k, path in outputs.items()})
         except (RawkError, OSError) as e:
             raise _located(e, job.where) from None
         stats = {**frame.stats, "ms": (time.perf_counter() - t0) * 1e3}
         return FrameResult(job.index, job.where, outputs, False, job.key, self.gl_renderer,
                            self.device, self.worker, stats,
-                           frame if self.out_dir is None else None)
+                           frame if self.out_dir is None else None, self.choice.as_dict(),
+                           frame.meta)
 
     def render(self, job: Job) -> FrameResult:
         self.submit(job)
@@ -469,9 +485,9 @@ class _RayWorker:
     """A Ray actor owning one Renderer, on the GPU Ray assigned it when it has one."""
 
     def __init__(self, out_dir: Path | None, use_gpu: bool) -> None:
-        import ray
-        gpu = int(ray.get_gpu_ids()[0]) if use_gpu else None
-        self.session = _Session(out_dir, gpu, f"ray actor pid {os.getpid()}")
+        # Ray sets the actor's CUDA_VISIBLE_DEVICES to the GPU it assigned, so that GPU is
+        # the actor's CUDA device 0, matched to its EGL device like any CUDA index.
+        self.session = _Session(out_dir, 0 if use_gpu else None, f"ray actor pid {os.getpid()}")
 
     def render(self, job: Job) -> FrameResult:
         return self.session.render(job)
@@ -564,7 +580,9 @@ class _Manifest:
             if self.torn:   # end the torn line so the next entry starts a line of its own
                 self._file.write(b"\n")
         entry = {"key": job.key, "job": job.where, "outputs": job.outputs,
-                 "renderer": result.renderer, "device": result.device, "worker": result.worker,
+                 "renderer": result.renderer, "device": result.device,
+                 "egl_device": result.egl_device, "worker": result.worker,
+                 **result.meta, "depth_png_scale": DEPTH_PNG_SCALE,
                  "ms": round(result.stats["ms"], 3),
                  "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         self._file.write((json.dumps(entry) + "\n").encode())

@@ -25,7 +25,7 @@ def _gpus(text: str) -> list[int]:
     except ValueError:
         values = [-1]
     if any(v < 0 for v in values):
-        raise argparse.ArgumentTypeError(f"expected EGL device indices like 0,1, got {text}")
+        raise argparse.ArgumentTypeError(f"expected device indices like 0,1, got {text}")
     return values
 
 
@@ -50,10 +50,24 @@ def _parser() -> argparse.ArgumentParser:
     _scene_arguments(r)
     r.add_argument("-o", "--output", required=True, help="PNG file for the display colour")
     r.add_argument("--hdr", help="linear radiance before post effects (.npy, or .exr with OpenEXR)")
-    r.add_argument("--depth", help="linear view depth, inf where nothing was hit (.npy or .exr)")
+    r.add_argument("--depth", help="linear view depth, inf where nothing was hit (.npy or .exr), "
+                   "or a 16-bit PNG of millimetres (0: nothing hit or past 65.535 m)")
+    r.add_argument("--normal", help="world-space unit normals, float32 HxWx3, 0 where nothing "
+                   "was hit (.npy or .exr)")
+    r.add_argument("--albedo", help="linear base colour, float32 HxWx3, 0 where nothing was hit "
+                   "(.npy or .exr)")
+    r.add_argument("--instance", help="int32 mesh ids (the scene's \"id\"s), -1 where nothing "
+                   "was hit (.npy, or a 16-bit PNG of the int16 bits: 65535 is -1)")
+    r.add_argument("--semantic", help="int32 label ids of the meshes' \"label\"s (table in "
+                   "--meta), -1 where nothing was hit (.npy or PNG as --instance)")
+    r.add_argument("--meta", metavar="JSON", help="the frame's camera (K, cam_to_world and "
+                   "world_to_cam in OpenCV and OpenGL axes, near, far, size, projection), "
+                   "the instance and label tables and the device")
     r.add_argument("--reference", action="store_true",
                    help="the exact shading model on the CPU (ray-cast visibility, no approximations)")
-    r.add_argument("--gpu", type=int, help="EGL device index")
+    r.add_argument("--gpu", type=int, help="CUDA device index (nvidia-smi / CUDA_VISIBLE_DEVICES "
+                   "order), matched to its EGL device; without CUDA ids, the EGL device index "
+                   "(rawk info lists both)")
     r.add_argument("--stats", action="store_true", help="print the frame's stats as JSON")
     r.add_argument("--strict-gl", action="store_true", help="check glGetError after every stage")
 
@@ -90,7 +104,11 @@ def _parser() -> argparse.ArgumentParser:
     j.add_argument("--workers", type=_positive, metavar="N",
                    help="worker processes, or Ray actors with --ray (default: 1, one per --gpus entry, "
                    "or with --ray one per GPU, else per CPU)")
-    j.add_argument("--gpus", type=_gpus, metavar="0,1", help="EGL devices: worker i uses the (i mod n)th")
+    j.add_argument("--gpus", type=_gpus, metavar="0,1",
+                   help="CUDA device indices (this process's CUDA numbering, CUDA_VISIBLE_DEVICES "
+                   "applied), each matched to its EGL device; where no EGL device reports a CUDA "
+                   "device, EGL device indices. Worker i uses the (i mod n)th. Ray actors use the "
+                   "GPU Ray assigns them, matched the same way")
     j.add_argument("--ray", nargs="?", const=True, metavar="ADDRESS",
                    help="render on Ray actors: a local Ray instance, or the cluster at ADDRESS "
                    "(put --ray after JOBS, or write --ray=ADDRESS)")
@@ -100,7 +118,8 @@ def _parser() -> argparse.ArgumentParser:
     j.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting for every job (repeatable; a job's own settings win)")
 
-    sub.add_parser("info", help="GL vendor, renderer, version, limits and the shadow path auto picks")
+    sub.add_parser("info", help="the EGL devices (vendor, renderer, CUDA device, PCI bus id), GL "
+                   "vendor, renderer, version, limits and the shadow path auto picks")
     return p
 
 
@@ -126,34 +145,38 @@ def _settings(args):
 def _render(args) -> int:
     import json
 
-    from .outputs import require_exr, write_all
+    from .outputs import DEPTH_PNG_SCALE, FILE_TYPES, for_file, require_exr, write_all, write_bytes
     from .renderer import Renderer
 
     settings = _settings(args)
     scene = _load_scene(args.scene)
-    allowed = {"output": {".png"}, "hdr": {".npy", ".exr"}, "depth": {".npy", ".exr"}}
-    for name, suffixes in allowed.items():   # fail on a bad output before rendering
-        value = getattr(args, name)
-        if not value:
-            continue
+    # Frame output -> the file asked for (the colour is always written).
+    files = {"color": args.output, **{name: getattr(args, name) for name in FILE_TYPES
+                                      if name != "color" and getattr(args, name)}}
+    for name, value in files.items():   # fail on a bad output before rendering
+        flag = "--output" if name == "color" else f"--{name}"
         suffix = Path(value).suffix.lower()
-        if suffix not in suffixes:
-            raise RawkError(f"--{name} {value}: expected {' or '.join(sorted(suffixes))}")
+        if suffix not in FILE_TYPES[name]:
+            raise RawkError(f"{flag} {value}: expected {' or '.join(FILE_TYPES[name])}")
         if suffix == ".exr":
             require_exr()
+    device = None
     if args.reference:
         from .reference import render_reference
         frame = render_reference(scene, args.width, args.height, settings=settings)
     else:
-        with Renderer(args.width, args.height, settings=settings, gpu=args.gpu, strict_gl=args.strict_gl) as r:
+        from .devices import egl_device_for
+        device = egl_device_for(args.gpu)
+        with Renderer(args.width, args.height, settings=settings, gpu=device.index,
+                      strict_gl=args.strict_gl) as r:
             # Only what is written is read back.
-            frame = r.render(scene, outputs=["color"] + ["hdr"] * bool(args.hdr) + ["depth"] * bool(args.depth))
-    outputs = {Path(args.output): frame.color}
-    if args.hdr:
-        outputs[Path(args.hdr)] = frame.hdr
-    if args.depth:
-        outputs[Path(args.depth)] = frame.depth
-    write_all(outputs)
+            frame = r.render(scene, outputs=list(files))
+    write_all({Path(p): for_file(name, Path(p), getattr(frame, name)) for name, p in files.items()})
+    if args.meta:
+        meta = {**frame.meta, "files": files, "depth_png_scale": DEPTH_PNG_SCALE,
+                "renderer": frame.stats.get("renderer"),
+                "device": None if device is None else device.as_dict()}
+        write_bytes(Path(args.meta), (json.dumps(meta, indent=1) + "\n").encode())
     if args.stats:
         print(json.dumps(frame.stats, default=str))
     return 0
@@ -207,9 +230,25 @@ def _batch(args) -> int:
 
 
 def _info(args) -> int:
+    from .context import create_headless
+    from .devices import egl_devices
     from .meshes import primitive
     from .renderer import Renderer
     from .scene import Camera, Material, PointLight, Scene
+    print("EGL devices (index: the EGL device index; cuda: the CUDA ordinal the driver reports):")
+    for d in egl_devices():
+        vendor, renderer = d.vendor, d.renderer
+        if renderer is None:       # no EGL_EXT_device_query_name: ask GL on that device
+            try:
+                ctx = create_headless(d.index)
+                vendor, renderer = ctx.info["GL_VENDOR"], ctx.info["GL_RENDERER"]
+                ctx.release()
+            except ContextError as e:
+                renderer = f"(no GL context: {e})"
+        extras = [f"cuda {d.cuda_device}" if d.cuda_device is not None else "no CUDA id"]
+        extras += [f"pci {d.pci_bus_id}"] * bool(d.pci_bus_id)
+        extras += [d.drm_device or d.render_node or ""] * bool(d.drm_device or d.render_node)
+        print(f"  {d.index}: {vendor} / {renderer} ({', '.join(extras)})")
     with Renderer(8, 8) as r:
         for key in ("GL_VENDOR", "GL_RENDERER", "GL_VERSION", "GL_MAX_TEXTURE_SIZE",
                     "GL_MAX_VIEWPORT_DIMS", "GL_MAX_ARRAY_TEXTURE_LAYERS",

@@ -3,7 +3,7 @@
 moderngl wraps almost all of GL 3.3 but not layered attachments (``glFramebufferTexture``,
 needed to render all six cube faces in one pass) nor the stencil state. Those few entry
 points are fetched here through the platform's ``GetProcAddress`` and called by ctypes;
-nothing else in rawk touches ctypes.
+nothing else in rawk touches ctypes but rawk.devices (EGL device queries).
 """
 from __future__ import annotations
 

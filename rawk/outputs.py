@@ -12,6 +12,45 @@ from PIL import Image
 from .errors import RawkError, install_hint
 
 
+# The file types each Frame output can be written as (rawk render's flags, rawk batch's keys).
+FILE_TYPES = {"color": (".png",), "hdr": (".npy", ".exr"), "depth": (".npy", ".exr", ".png"),
+              "normal": (".npy", ".exr"), "albedo": (".npy", ".exr"),
+              "instance": (".npy", ".png"), "semantic": (".npy", ".png")}
+
+# Depth as a 16-bit PNG: millimetres (depth * DEPTH_PNG_SCALE, rounded), 0 where nothing was
+# hit and where the depth is past what 16 bits hold (65.535 m): 0 always means "no depth".
+DEPTH_PNG_SCALE = 1000.0
+DEPTH_PNG_MAX = 65535
+
+
+def depth_png(depth: np.ndarray) -> np.ndarray:
+    """Linear depth (inf = nothing hit) as the uint16 millimetres of a depth PNG."""
+    mm = np.round(np.where(np.isfinite(depth), depth, 0.0) * DEPTH_PNG_SCALE)
+    return np.where((mm > 0) & (mm <= DEPTH_PNG_MAX), mm, 0).astype(np.uint16)
+
+
+def id_png(ids: np.ndarray, what: str) -> np.ndarray:
+    """An int32 id image as a 16-bit PNG's uint16: the int16 two's complement, so -1 (nothing
+    hit) is 65535 and ``png.astype(np.uint16).view(np.int16)`` gives the ids back exactly."""
+    if ids.size and (ids.min() < -1 or ids.max() > 32767):
+        raise RawkError(f"{what}: ids {int(ids.min())}..{int(ids.max())} do not fit a 16-bit PNG "
+                        "(expected -1..32767); write .npy instead")
+    return ids.astype(np.int16).view(np.uint16)
+
+
+def for_file(name: str, path: Path, array: np.ndarray) -> np.ndarray:
+    """A Frame output as the file at ``path`` stores it (depth and ids in a PNG: above)."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FILE_TYPES[name]:
+        raise RawkError(f"{path}: {name} can be written as {' or '.join(FILE_TYPES[name])}, "
+                        f"not {suffix or '(none)'!r}")
+    if suffix == ".png" and name == "depth":
+        return depth_png(array)
+    if suffix == ".png" and name in ("instance", "semantic"):
+        return id_png(array, f"{path}")
+    return array
+
+
 def encode(path: Path, array: np.ndarray) -> bytes:
     """The bytes of ``array`` in the format the file name asks for (.png, .npy, .exr)."""
     suffix = path.suffix.lower()

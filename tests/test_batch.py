@@ -98,8 +98,8 @@ def test_only_the_outputs_asked_for_are_read_back(gl_ctx, settings):
         part = r.render(scene, outputs=("color", "depth"))
         r.submit(scene, outputs=["hdr"])
         queued = r.result()
-        with pytest.raises(rawk.SettingsError, match="unknown 'normal'.*color, hdr, depth"):
-            r.render(scene, outputs=("color", "normal"))
+        with pytest.raises(rawk.SettingsError, match="unknown 'normals'.*color, hdr, depth, normal"):
+            r.render(scene, outputs=("color", "normals"))
     assert part.hdr is None and queued.color is None and queued.depth is None
     assert np.array_equal(part.color, full.color) and np.array_equal(part.depth, full.depth)
     assert np.array_equal(queued.hdr, full.hdr) and queued.hdr.dtype == np.float32
