@@ -1,6 +1,7 @@
 """Every script in examples/ runs as written (small size, few frames) and writes real pictures."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -73,3 +74,20 @@ def test_window_demo_runs_the_viewer(tmp_path):
                 "shot.png", "--no-overlay", *SIZE], cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     assert_lit(picture(tmp_path / "shot.png"))
+
+
+def test_dataset_writes_colour_depth_normals_instances_and_intrinsics(tmp_path):
+    run_example("dataset.py", *SIZE, "--frames", "2", "--out", "ds", cwd=tmp_path)
+    out = tmp_path / "ds"
+    for i in range(2):
+        assert_lit(picture(out / f"{i:04d}_color.png"))
+        meta = json.loads((out / f"{i:04d}.json").read_text())
+        k = np.array(meta["camera"]["K"])
+        assert k[0, 0] != k[1, 1] and meta["labels"] == {"": 0, "ball": 1, "box": 2, "floor": 3}
+        ids = np.asarray(Image.open(out / f"{i:04d}_instance.png")).astype(np.uint16).view(np.int16)
+        assert set(np.unique(ids)) == {-1, 0, 1, 2}
+        depth_mm = np.asarray(Image.open(out / f"{i:04d}_depth.png"))
+        assert depth_mm.dtype == np.uint16 and ((depth_mm > 0) == (ids >= 0)).all()
+        normal = np.load(out / f"{i:04d}_normal.npy")
+        floor = ids == 0
+        np.testing.assert_allclose(normal[floor], np.broadcast_to([0, 1, 0], normal[floor].shape), atol=1e-3)
