@@ -195,10 +195,17 @@ def test_orthographic_keeps_parallel_lines_parallel(render):
     assert np.ptp(persp) > 5
 
 
+PASSES = [{}, {"light_bounds": "tiled"}, {"light_bounds": "fullscreen"},
+          {"pipeline": "forward"}, {"shadow.path": "gs", "shadow.resolution": 256}]
+
+
+@pytest.mark.parametrize("passes", PASSES, ids=lambda p: ",".join(f"{k}={v}" for k, v in p.items()) or "default")
 @pytest.mark.parametrize("kind", ["intrinsics", "orthographic"])
-def test_reference_agrees_with_the_gpu(render, kind):
+def test_reference_agrees_with_the_gpu(render, kind, passes):
     """Depth and radiance of a lit scene (specular on: the view vector matters) through
-    both new cameras, GPU against the CPU reference."""
+    both new cameras, GPU against the CPU reference, for each way the GPU lights it: the
+    light boxes of the geometry shader, the tiled pass, full-screen lights, the forward
+    pipeline, and a shadowed light (its normal-offset bias from the reconstructed point)."""
     if kind == "intrinsics":
         cam = Camera.from_intrinsics(K, POSES[0], near=0.5, far=40)
     else:
@@ -207,14 +214,19 @@ def test_reference_agrees_with_the_gpu(render, kind):
     scene.add_mesh(primitive("sphere", radius=1.0, segments=64),
                    material=Material(albedo=(0.8, 0.3, 0.2), specular=0.5, specular_power=20),
                    transform=transform_matrix(translation=(0.5, 1.0, 0)))
-    scene.add_light(rawk.PointLight(position=(1, 3, 2), radius=8, intensity=2))
-    gpu = render(scene, W, H, aa="none", tonemap="linear", bloom__strength=0.0)
+    shadows = "shadow.path" in passes
+    scene.add_light(rawk.PointLight(position=(1, 3, 2), radius=8, intensity=2, shadows=shadows))
+    # A small light off to the side: its screen box is a part of the image.
+    scene.add_light(rawk.PointLight(position=(-1.5, 0.3, 1), radius=1.2, intensity=1.5))
+    overrides = {k.replace(".", "__"): v for k, v in passes.items()}
+    gpu = render(scene, W, H, aa="none", tonemap="linear", bloom__strength=0.0, **overrides)
     ref = render_reference(scene, W, H)
     hit = np.isfinite(ref.depth) & np.isfinite(gpu.depth)
     assert (np.isfinite(ref.depth) == np.isfinite(gpu.depth)).mean() > 0.98
     np.testing.assert_allclose(gpu.depth[hit], ref.depth[hit], rtol=1e-4)
     err = np.abs(gpu.hdr - ref.hdr)[hit]
-    assert np.median(err) < 2e-3 and np.percentile(err, 99) < 0.03
+    tolerance = 0.08 if shadows else 0.03       # ESM shadow edges against exact ray casts
+    assert np.median(err) < 2e-3 and np.percentile(err, 99) < tolerance, (np.median(err), np.percentile(err, 99))
 
 
 def test_scene_file_cameras(tmp_path):
@@ -264,3 +276,31 @@ def test_python_camera_errors():
         Camera.orthographic(2, position=(0, 0, 1), target=(0, 0, 0), cam_to_world=np.eye(4))
     with pytest.raises(FieldError, match="size"):
         Camera.from_intrinsics(K, np.eye(4)).projection_matrix(W / H)
+
+
+@pytest.mark.parametrize("transparency", ["sorted", "wboit"])
+@pytest.mark.parametrize("kind", ["intrinsics", "orthographic"])
+def test_blended_and_skin_through_the_new_cameras(render, kind, transparency):
+    """A glass pane (forward-lit: world positions and the view vector of the camera) over a
+    skin sphere (screen-space scattering: pixel footprints from the projection), GPU
+    against the reference."""
+    if kind == "intrinsics":
+        cam = Camera.from_intrinsics(K, POSES[0], near=0.5, far=40)
+    else:
+        cam = Camera.orthographic(5.0, cam_to_world=POSES[0], near=0.5, far=40)
+    scene = plane_scene(cam, np.eye(4))
+    scene.add_mesh(primitive("sphere", radius=1.0, segments=64),
+                   material=Material(albedo=(0.8, 0.6, 0.5), kind="skin"),
+                   transform=transform_matrix(translation=(0.5, 1.0, 0)))
+    scene.add_mesh(primitive("plane", size=[1.5, 1.5]),
+                   material=Material(albedo=(0.2, 0.4, 0.9), specular=1.0, specular_power=4,
+                                     kind="transparent", opacity=0.8),
+                   transform=transform_matrix(translation=(0.2, 1.2, 1.6), rotation=(70, 0, 10)))
+    scene.add_light(rawk.PointLight(position=(1, 3, 2), radius=8, intensity=2))
+    gpu = render(scene, W, H, aa="none", tonemap="linear", bloom__strength=0.0,
+                 transparency=transparency, sss__width=0.01)
+    ref = render_reference(scene, W, H, settings=rawk.Settings.from_dict({"sss.width": 0.01}))
+    hit = np.isfinite(ref.depth) & np.isfinite(gpu.depth)
+    err = np.abs(gpu.hdr - ref.hdr)[hit]
+    # WBOIT approximates the order of layers; one layer here, so it is close.
+    assert np.median(err) < 3e-3 and np.percentile(err, 99) < 0.05, (np.median(err), np.percentile(err, 99))
