@@ -566,8 +566,9 @@ def camera_from_spec(spec: Mapping[str, Any], base: Camera | None = None) -> Cam
             raise FieldError("camera", "cam_to_world", e.what, e.suffix) from None
         spec.update(position=position, target=target, up=up)
     fields = {} if base is None else {k: getattr(base, k) for k in Camera._fields}
-    if "projection" in spec and spec["projection"] == "orthographic":
-        fields.pop("K", None)    # a perspective base's intrinsics do not carry over
+    # A base's intrinsics do not carry over to an orthographic camera, nor past a new fov_y.
+    if spec.get("projection") == "orthographic" or ("fov_y" in spec and "K" not in spec):
+        fields.pop("K", None)
     fields.update(spec)
     for key in ("position", "target"):
         if key not in fields:

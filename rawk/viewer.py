@@ -139,7 +139,8 @@ class CameraRig:
 
     def camera(self) -> Camera:
         h = self.home
-        return Camera(self.position, self.target, up=h.up, fov_y=h.fov_y, near=h.near, far=h.far)
+        return Camera(self.position, self.target, up=h.up, fov_y=h.fov_y, near=h.near, far=h.far,
+                      projection=h.projection, K=h.K, view_height=h.view_height)
 
     def drag(self, dx: float, dy: float) -> None:
         """Left drag: orbit around the target, or look around in fly mode."""
