@@ -263,3 +263,16 @@ def test_frame_shows_itself_in_jupyter(render):
     png = Image.open(io.BytesIO(frame._repr_png_()))
     np.testing.assert_array_equal(np.asarray(png), frame.color)
     assert rawk.renderer.Frame(None, None, None)._repr_png_() is None
+
+
+def test_large_ids_are_exact(gl_ctx):
+    """Ids past float32's integers (2^24 + 1) and up to int32's largest come back exactly:
+    the id travels as an integer attribute into an integer target."""
+    scene = Scene(camera=Camera((0, 0, 5), (0, 0, 0), fov_y=40))
+    big = (2**24 + 1, 2**31 - 1)
+    for x, i in zip((-0.8, 0.8), big):
+        scene.add_mesh(primitive("sphere", radius=0.6), id=i, transform=transform_matrix((x, 0, 0)))
+    with rawk.Renderer(W, H, ctx=gl_ctx) as r:
+        frame = r.render(scene, outputs=("instance",))
+    assert set(np.unique(frame.instance)) == {-1, *big}
+    assert (frame.instance[:, : W // 2] != big[1]).all() and (frame.instance[:, W // 2:] != big[0]).all()
