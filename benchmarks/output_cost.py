@@ -5,7 +5,7 @@ convert).
     python benchmarks/output_cost.py [--width 640 --height 480 --frames 10]
 
 One JSON line per output set: the median wall ms of a render, the median GPU ms of the
-geometry stage (where the instance target is drawn), the bytes read back per frame and the
+geometry stage (where the instance target is drawn), the bytes of the arrays returned and the
 GPU bytes held. Only what is asked for is paid for: the ``color`` line is the baseline.
 Modes take turns ``--repeat`` times so a shared machine's load hits them alike.
 """
@@ -45,8 +45,8 @@ def main() -> None:
                     t0 = time.perf_counter()
                     frame = r.render(scene, outputs=s)
                     wall = (time.perf_counter() - t0) * 1e3
-                    read = sum(getattr(frame, n).nbytes for n in s)
-                    runs[s].append((wall, frame.stats["gpu_ms"].get("geometry", 0.0), read,
+                    returned = sum(getattr(frame, n).nbytes for n in s)
+                    runs[s].append((wall, frame.stats["gpu_ms"].get("geometry", 0.0), returned,
                                     frame.stats["gpu_bytes"]))
         renderer = r.ctx.info["GL_RENDERER"]
     base = statistics.median(w for w, *_ in runs[SETS[0]])
@@ -55,7 +55,7 @@ def main() -> None:
         print(json.dumps({"outputs": list(s), "width": args.width, "height": args.height,
                           "wall_ms": round(wall, 2), "over_color_ms": round(wall - base, 2),
                           "geometry_gpu_ms": round(statistics.median(g for _, g, *_ in runs[s]), 3),
-                          "read_bytes": runs[s][0][2], "gpu_bytes": runs[s][0][3],
+                          "returned_bytes": runs[s][0][2], "gpu_bytes": runs[s][0][3],
                           "renderer": renderer, "commit": timing.commit()}))
 
 
