@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Every benchmark of BENCHMARKS.md in one go; results as JSON lines under DIR.
-#   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass trade batch target floor
+#   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass trade batch target floor outputs
 #                                             write cpu profile cross peer peerplot demo)
 # RAWK_COMMIT names the commit measured where .git is not the tree's own.
 # RAWK_STEP_TIMEOUT (seconds, default 900) bounds each step, so one slow step cannot
@@ -8,7 +8,7 @@
 set -uo pipefail
 out=${1:?usage: benchmarks/run_all.sh DIR [STEP ...]}
 shift
-steps=${*:-light shadow skin glass trade batch target floor write cpu profile cross peer peerplot demo}
+steps=${*:-light shadow skin glass trade batch target floor outputs write cpu profile cross peer peerplot demo}
 mkdir -p "$out"
 here=$(cd "$(dirname "$0")" && pwd)
 export PYTHONUNBUFFERED=1
@@ -42,6 +42,7 @@ want target && timeout "$t" python3 "$here/demo_target.py" --set shadow.cache_mb
 want floor && timeout "$t" python3 "$here/fill_floor.py" --width 1920 --height 1080 --lights 1024 | tee "$out/fill_floor.jsonl"
 want write && timeout "$t" python3 "$here/write_rate.py" | tee "$out/write_rate.jsonl"
 want cpu && timeout "$t" python3 "$here/cpu_cost.py" | tee "$out/cpu_cost.jsonl"
+want outputs && timeout "$t" python3 "$here/output_cost.py" | tee "$out/output_cost.jsonl"
 want profile && timeout "$t" python3 "$here/frame_profile.py" --frames 30 | tee "$out/frame_profile.txt"
 want cross && timeout "$t" python3 "$here/crossover.py" --plot "$out/crossover.png" | tee "$out/crossover.jsonl"
 want peer && timeout "$t" python3 "$here/peer.py" --frames 10 --shadows | tee "$out/peer.txt"
