@@ -136,6 +136,9 @@ class FrameIO:
         # Slots something still reads after the running stage: a later stage or the caller
         # (Pipeline.run's ``keep``). A stage may leave unwritten an output not in it.
         self.live: frozenset[str] = frozenset()
+        # The slots the caller named in Pipeline.run's ``keep`` (empty for keep=None, which
+        # keeps everything without asking for anything in particular).
+        self.requested: frozenset[str] = frozenset()
 
     def share(self, name: str, value) -> None:
         """Hand a non-texture result (the shadow batches) to later stages of this frame."""
@@ -394,6 +397,7 @@ class Pipeline:
         self._allocate(wanted, (w, h))
         self.size = (w, h)
         io = FrameIO(self, scene, settings, view)
+        io.requested = frozenset(keep or ())
         outer = self.ctx.fbo
         if not isinstance(outer, moderngl.Framebuffer) or outer in self._fbos.values():   # the caller's, never ours
             outer = self._outer

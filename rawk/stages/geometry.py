@@ -127,8 +127,8 @@ class GeometryStage(Stage):
         # Cleared: depth (0 = nothing hit), the material id in albedo.a and the z/stencil.
         # Every read of normal and specular is at a pixel drawn this frame (depth > 0 or a
         # skin id), so they are not: the clear cost as much as the draw (write_rate.py).
-        # The caller reading the normals (the normal output) gets zeros where nothing was hit.
-        cleared = ["gbuffer.albedo", "depth"] + ["gbuffer.normal"] * ("gbuffer.normal" in io.live)
+        # A caller reading the normals (the normal output) gets zeros where nothing was hit.
+        cleared = ["gbuffer.albedo", "depth"] + ["gbuffer.normal"] * ("gbuffer.normal" in io.requested)
         clear = io.framebuffer(cleared, "zbuffer")
         clear.use()
         clear.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
