@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+import rawk
 from rawk.batch import MANIFEST, render_many
 from rawk.cli import main
 from rawk.outputs import depth_png
@@ -139,3 +140,33 @@ def test_render_writes_every_output_and_the_meta(tmp_path):
     np.testing.assert_array_equal(semantic, np.vectorize(lambda i: by_id.get(int(i), -1))(instance))
     np.testing.assert_allclose(albedo[instance == 3], np.broadcast_to((0.8, 0.2, 0.1), albedo[instance == 3].shape), atol=1e-3)
     assert main(args[:8] + ["--normal", str(tmp_path / "n.png")]) == 1
+
+
+@pytest.mark.parametrize("camera, expected", [
+    ({"K": [[30, 2, 14], [0, 26, 12], [0, 0, 1]]}, "camera.K[0][1]: expected 0 (skew is not supported)"),
+    ({"cam_to_world": [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]]}, "camera.cam_to_world: expected an invertible affine 4x4"),
+    ({"cam_to_world": np.eye(4).tolist(), "position": [0, 1, 2]}, "camera.position: expected either 'cam_to_world'"),
+    ({"projection": "fisheye"}, "camera.projection: expected one of 'perspective', 'orthographic'"),
+    ({"fx": 30}, "camera.fx: unknown camera field"),
+])
+def test_invalid_job_cameras_name_the_line_and_key(tmp_path, camera, expected):
+    path = tmp_path / "jobs.jsonl"
+    path.write_text(json.dumps({"scene": SCENE, "out": "a.png", "camera": camera}) + "\n")
+    with pytest.raises(rawk.SceneError) as e:
+        render_many(str(path), tmp_path / "out")
+    assert f"{path}:1: {expected}" in str(e.value)
+
+
+def test_job_cameras_in_opengl_axes_and_orthographic(tmp_path):
+    """The same pose given in OpenGL axes renders the same bits; an orthographic job over
+    the scene's perspective camera records its projection and no K."""
+    gl = (np.array(pose(1)) @ np.diag([1.0, -1.0, -1.0, 1.0])).tolist()
+    lines = [{"scene": SCENE, "depth": "cv.npy", "camera": {"K": K, "cam_to_world": pose(1)}},
+             {"scene": SCENE, "depth": "gl.npy", "camera": {"K": K, "cam_to_world": gl,
+                                                            "convention": "opengl"}},
+             {"scene": SCENE, "depth": "ortho.npy", "camera": {"projection": "orthographic",
+                                                               "view_height": 4}}]
+    results = list(render_many(lines, tmp_path, width=W, height=H))
+    np.testing.assert_array_equal(np.load(tmp_path / "cv.npy"), np.load(tmp_path / "gl.npy"))
+    ortho = results[2].meta["camera"]
+    assert ortho["projection"] == "orthographic" and ortho["K"] is None and ortho["view_height"] == 4
