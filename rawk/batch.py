@@ -610,7 +610,9 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
     where outputs and the manifest go; None writes nothing and puts each Frame in its
     result (jobs then name no outputs). ``workers``: processes (Ray actors with ``ray``;
     default 1, one per entry of ``gpus``, or on Ray one per GPU, else per CPU). ``gpus``:
-    EGL device indices, worker i on ``gpus[i % len(gpus)]``. ``ray``: True to use the Ray
+    CUDA device indices (this process's numbering), each matched to its EGL device by
+    :func:`rawk.devices.egl_device_for` (EGL device indices where no EGL device reports a
+    CUDA one), worker i on ``gpus[i % len(gpus)]``. ``ray``: True to use the Ray
     connection already made (or start a local one), or a cluster address."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
@@ -618,7 +620,7 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
     if gpus is not None:
         gpus = list(gpus)
         if not gpus or any(isinstance(g, bool) or not isinstance(g, int) or g < 0 for g in gpus):
-            raise ContextError(f"gpus: expected EGL device indices >= 0, got {gpus!r}")
+            raise ContextError(f"gpus: expected device indices >= 0, got {gpus!r}")
         if ray:
             raise RawkError("gpus: Ray assigns GPUs to its actors; leave gpus out with ray")
     out = None if out_dir is None else Path(out_dir)

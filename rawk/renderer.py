@@ -197,7 +197,8 @@ class _Kept:
 class Renderer:
     """``with Renderer(width, height, settings=Settings(preset="balanced")) as r: r.render(scene)``
 
-    The context is headless EGL on device ``gpu`` unless a moderngl context is given (the
+    The context is headless EGL on the EGL device of index ``gpu`` (EGL's order, not CUDA's:
+    ``rawk.devices.egl_device_for(cuda_index).index`` is a CUDA device's) unless a moderngl context is given (the
     viewer passes its window's, with a ``RawGL`` on the window's GetProcAddress). Settings are the user's; a scene file's ``"settings"``
     apply over the preset and under the user's explicit keys.
     """
