@@ -9,14 +9,22 @@ A job is one frame, one JSON object a line (blank lines are ignored)::
 
 - ``scene``: a scene file, relative to the jobs file (to ``base_dir`` for in-memory jobs),
   or an inline scene object (its mesh and texture paths relative to the same folder).
-- ``out`` (.png colour), ``hdr`` and ``depth`` (.npy or .exr): at least one, relative to the
-  output folder and inside it; no two jobs may write the same file.
-- ``camera``: fields replacing those of the scene's camera (or of its auto-framed one).
+- ``out`` (.png colour), ``hdr`` (.npy or .exr), ``depth`` (.npy, .exr, or .png: uint16
+  millimetres, 0 where nothing was hit or past 65.535 m), ``normal`` and ``albedo`` (.npy or
+  .exr), ``instance`` and ``semantic`` (.npy int32, or .png: the int16 bits, 65535 = -1):
+  at least one, relative to the output folder and inside it; no two jobs may write the same
+  file. Only the outputs a job names are rendered and read back.
+- ``camera``: fields replacing those of the scene's camera (or of its auto-framed one), as
+  a scene file's camera takes them: ``K`` and ``cam_to_world`` (with ``convention``)
+  replace the placement and the projection; ``"projection": "orthographic"`` with
+  ``view_height``.
 - ``settings``: dotted-key overrides over the batch's settings (which are over the scene
   file's ``"settings"`` as usual: scene settings sit under every explicit choice).
 - ``width``/``height``: the frame size, else the batch's defaults.
 
-Each finished frame appends a line to ``DIR/manifest.jsonl``; a re-run skips a job whose
+Each finished frame appends a line to ``DIR/manifest.jsonl`` (its files, the camera: K,
+cam_to_world and world_to_cam in OpenCV and OpenGL axes, near, far, size, projection; the
+instance and label tables; the EGL device and how it was chosen); a re-run skips a job whose
 entry has the same key (a hash of the job line, the scene file's bytes and the effective
 settings) and whose files all exist.
 """
@@ -30,7 +38,7 @@ import os
 import time
 from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, wait
 from pathlib import Path, PurePosixPath
 from typing import Any, NoReturn
@@ -38,31 +46,41 @@ from typing import Any, NoReturn
 from tqdm import tqdm
 
 from .errors import ContextError, RawkError, SceneError, SettingsError, install_hint
-from .outputs import write_all
+from .devices import Choice, egl_device_for
+from .outputs import DEPTH_PNG_SCALE, FILE_TYPES, for_file, write_all
 from .renderer import OUTPUTS as FRAME_OUTPUTS, Frame, Renderer
-from .scene import Camera, FieldError, Scene, _JsonObject
+from .scene import CAMERA_KEYS, Camera, FieldError, Scene, _JsonObject, camera_from_spec
 from .settings import Settings, validate_overrides
 
 __all__ = ["MANIFEST", "FrameResult", "Job", "read_jobs", "render_many"]
 
 MANIFEST = "manifest.jsonl"
+# Output key -> the Frame array it holds and the file types that can hold it: "out" is the
+# colour, every other key is the Frame output of its name.
+OUTPUTS = {("out" if name == "color" else name): (name, FILE_TYPES[name]) for name in FILE_TYPES}
+_RELATIVE = "relative to the output folder (`--out`)"
 # Each key of a job line and what it means (docs/scene-format.md is generated from this).
 JOB_KEYS = {
     "scene": "A scene file, relative to the jobs file, or an inline scene object (its mesh "
              "and texture paths relative to the jobs file's folder).",
-    "out": "PNG file for the display colour, relative to the output folder (`--out`).",
-    "hdr": "File for the linear HDR radiance (H × W × 3 float32), relative to the output folder.",
-    "depth": "File for the linear view depth (H × W float32, inf where nothing is hit), "
-             "relative to the output folder.",
+    "out": f"PNG file for the display colour, {_RELATIVE}.",
+    "hdr": f"File for the linear HDR radiance (H × W × 3 float32), {_RELATIVE}.",
+    "depth": f"File for the linear view depth (H × W float32, inf where nothing is hit; as .png "
+             f"uint16 millimetres, 0 where nothing is hit or past 65.535 m), {_RELATIVE}.",
+    "normal": f"File for the world-space unit normals (H × W × 3 float32, zeros where nothing "
+              f"is hit), {_RELATIVE}.",
+    "albedo": f"File for the linear base colour (H × W × 3 float32, zeros where nothing is "
+              f"hit), {_RELATIVE}.",
+    "instance": f"File for the mesh ids (H × W int32, −1 where nothing is hit; as .png the "
+                f"16-bit pattern of int16), {_RELATIVE}.",
+    "semantic": f"File for the label numbers (H × W int32: 0 no label, −1 nothing hit; the "
+                f"table is in the manifest), {_RELATIVE}.",
     "camera": "Camera keys replacing those of the scene's camera (or of the framed one).",
     "settings": "Setting overrides over the batch's (`--preset`, `--set`), which are over the "
                 "scene file's `settings`.",
     "width": "Frame width in pixels.",
     "height": "Frame height in pixels.",
 }
-# Output key -> the Frame array it holds and the file types that can hold it.
-OUTPUTS = {"out": ("color", (".png",)), "hdr": ("hdr", (".npy", ".exr")),
-           "depth": ("depth", (".npy", ".exr"))}
 # A frame whose worker died this often fails the batch: the frame itself may be the killer.
 MAX_ATTEMPTS = 3
 _MAX_LISTED = 20   # invalid lines listed in one error
@@ -97,6 +115,8 @@ class FrameResult:
     worker: str
     stats: dict[str, Any]       # Frame.stats plus "ms", the worker's wall time for the job
     frame: Frame | None = None  # only when render_many has no output folder
+    egl_device: dict[str, Any] = field(default_factory=dict)   # devices.Choice.as_dict()
+    meta: dict[str, Any] = field(default_factory=dict)   # Frame.meta: camera, instance/label tables
 
 
 # --------------------------------------------------------------------------- reading jobs
@@ -134,7 +154,7 @@ def _camera(scene: Scene, overrides: Mapping[str, Any], width: int, height: int)
     if not overrides:
         return None
     base = scene.camera or scene.frame_camera(aspect=width / height)
-    return Camera(**{**{k: getattr(base, k) for k in Camera._fields}, **overrides})
+    return camera_from_spec(overrides, base)
 
 
 def _fail(what: str) -> NoReturn:
@@ -180,9 +200,9 @@ class _Reader:
         if not isinstance(camera, dict):
             _fail(f"camera: expected an object of camera fields, got {camera!r:.60}")
         for key in camera:
-            if key not in Camera._fields:
+            if key not in CAMERA_KEYS:
                 _fail(f"camera.{key}: unknown camera field; expected one of "
-                      f"{', '.join(Camera._fields)}")
+                      f"{', '.join(CAMERA_KEYS)}")
 
         spec = data["scene"]
         if isinstance(spec, (str, os.PathLike)):
@@ -220,10 +240,11 @@ class _Reader:
         if not self.want_outputs:
             if found:
                 _fail(f"{', '.join(found)}: no output folder was given, so frames are returned, "
-                      "not written; leave out 'out', 'hdr' and 'depth'")
+                      f"not written; leave out {', '.join(repr(k) for k in OUTPUTS)}")
             return {}
         if not found:
-            _fail("expected at least one output: 'out' (.png), 'hdr' or 'depth' (.npy or .exr)")
+            listed = ", ".join(f"'{k}' ({' or '.join(t)})" for k, (_, t) in OUTPUTS.items())
+            _fail(f"expected at least one output: {listed}")
         for key, rel in found.items():
             suffixes = OUTPUTS[key][1]
             if not isinstance(rel, str) or PurePosixPath(rel).suffix.lower() not in suffixes:
@@ -306,8 +327,10 @@ class _Session:
     """
 
     def __init__(self, out_dir: Path | None, gpu: int | None, worker: str) -> None:
-        self.renderer = Renderer(gpu=gpu)
-        self.out_dir, self.device, self.worker = out_dir, gpu or 0, worker
+        # ``gpu``: a CUDA index, matched to its EGL device (devices.egl_device_for).
+        self.choice: Choice = egl_device_for(gpu)
+        self.renderer = Renderer(gpu=self.choice.index)
+        self.out_dir, self.device, self.worker = out_dir, self.choice.index or 0, worker
         self.gl_renderer = self.renderer.ctx.info["GL_RENDERER"]
         self.scenes: dict[str, Scene] = {}
         self.settings: dict[str, Settings] = {}
@@ -339,13 +362,15 @@ class _Session:
             outputs = {}
             if self.out_dir is not None:
                 outputs = {k: self.out_dir / rel for k, rel in job.outputs.items()}
-                write_all({path: getattr(frame, OUTPUTS[k][0]) for k, path in outputs.items()})
+                write_all({path: for_file(OUTPUTS[k][0], path, getattr(frame, OUTPUTS[k][0]))
+                           for k, path in outputs.items()})
         except (RawkError, OSError) as e:
             raise _located(e, job.where) from None
         stats = {**frame.stats, "ms": (time.perf_counter() - t0) * 1e3}
         return FrameResult(job.index, job.where, outputs, False, job.key, self.gl_renderer,
                            self.device, self.worker, stats,
-                           frame if self.out_dir is None else None)
+                           frame if self.out_dir is None else None, self.choice.as_dict(),
+                           frame.meta)
 
     def render(self, job: Job) -> FrameResult:
         self.submit(job)
@@ -482,9 +507,9 @@ class _RayWorker:
     """A Ray actor owning one Renderer, on the GPU Ray assigned it when it has one."""
 
     def __init__(self, out_dir: Path | None, use_gpu: bool) -> None:
-        import ray
-        gpu = int(ray.get_gpu_ids()[0]) if use_gpu else None
-        self.session = _Session(out_dir, gpu, f"ray actor pid {os.getpid()}")
+        # Ray sets the actor's CUDA_VISIBLE_DEVICES to the GPU it assigned, so that GPU is
+        # the actor's CUDA device 0, matched to its EGL device like any CUDA index.
+        self.session = _Session(out_dir, 0 if use_gpu else None, f"ray actor pid {os.getpid()}")
 
     def render(self, job: Job) -> FrameResult:
         return self.session.render(job)
@@ -577,7 +602,9 @@ class _Manifest:
             if self.torn:   # end the torn line so the next entry starts a line of its own
                 self._file.write(b"\n")
         entry = {"key": job.key, "job": job.where, "outputs": job.outputs,
-                 "renderer": result.renderer, "device": result.device, "worker": result.worker,
+                 "renderer": result.renderer, "device": result.device,
+                 "egl_device": result.egl_device, "worker": result.worker,
+                 **result.meta, "depth_png_scale": DEPTH_PNG_SCALE,
                  "ms": round(result.stats["ms"], 3),
                  "finished": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         self._file.write((json.dumps(entry) + "\n").encode())
@@ -605,7 +632,9 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
     where outputs and the manifest go; None writes nothing and puts each Frame in its
     result (jobs then name no outputs). ``workers``: processes (Ray actors with ``ray``;
     default 1, one per entry of ``gpus``, or on Ray one per GPU, else per CPU). ``gpus``:
-    EGL device indices, worker i on ``gpus[i % len(gpus)]``. ``ray``: True to use the Ray
+    CUDA device indices (this process's numbering), each matched to its EGL device by
+    :func:`rawk.devices.egl_device_for` (EGL device indices where no EGL device reports a
+    CUDA one), worker i on ``gpus[i % len(gpus)]``. ``ray``: True to use the Ray
     connection already made (or start a local one), or a cluster address."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
@@ -613,7 +642,7 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
     if gpus is not None:
         gpus = list(gpus)
         if not gpus or any(isinstance(g, bool) or not isinstance(g, int) or g < 0 for g in gpus):
-            raise ContextError(f"gpus: expected EGL device indices >= 0, got {gpus!r}")
+            raise ContextError(f"gpus: expected device indices >= 0, got {gpus!r}")
         if ray:
             raise RawkError("gpus: Ray assigns GPUs to its actors; leave gpus out with ray")
     out = None if out_dir is None else Path(out_dir)

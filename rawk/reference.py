@@ -36,7 +36,7 @@ import trimesh
 
 from . import model
 from .errors import ContextError
-from .renderer import Frame
+from .renderer import Frame, frame_meta, semantic_from_instance
 from .scene import Camera, Light, Material, Scene
 from .settings import Settings
 
@@ -215,6 +215,7 @@ class _Triangles:
     facing: np.ndarray      # (T,) +1, or −1 where the world matrix mirrors (winding flips)
     material: np.ndarray    # (T,) index into materials
     materials: list[Material]
+    instance: np.ndarray    # (T,) the MeshInstance id
 
     @classmethod
     def of(cls, scene: Scene, blended: bool = False) -> _Triangles | None:
@@ -236,14 +237,14 @@ class _Triangles:
                           else g.colors.astype(np.float64)[idx])
                 facing = np.full(len(idx), -1.0 if np.linalg.det(m[:3, :3]) < 0 else 1.0)
                 rows.append((corners, normals, texcoords, colors, facing,
-                             np.full(len(idx), len(materials))))
+                             np.full(len(idx), len(materials)), np.full(len(idx), instance.id)))
                 materials.append(material)
         if not rows:
             return None
-        corners, normals, texcoords, colors, facing, index = (np.concatenate(c)
-                                                              for c in zip(*rows))
+        corners, normals, texcoords, colors, facing, index, ids = (np.concatenate(c)
+                                                                   for c in zip(*rows))
         return cls(corners[:, 0], corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0],
-                   normals, texcoords, colors, facing, index, materials)
+                   normals, texcoords, colors, facing, index, materials, ids.astype(np.int32))
 
     def scale(self) -> float:
         """The bounding-box diagonal of all triangles."""
@@ -315,6 +316,7 @@ class _Surface:
     @classmethod
     def at(cls, tris: _Triangles, k: np.ndarray, u: np.ndarray, v: np.ndarray,
            points: np.ndarray, eye: np.ndarray) -> _Surface:
+        """``eye``: each point's ray origin (the view vector points back along the ray)."""
         w = np.stack([1.0 - u - v, u, v], axis=1)[:, :, None]     # corner weights
 
         views = eye - points
@@ -445,8 +447,10 @@ def _scatter_skin(hdr: np.ndarray, diffuse: np.ndarray, points: np.ndarray, hit:
     mask = np.zeros(size, bool)
     img_d[hit[skin]], img_p[hit[skin]], mask[hit[skin]] = diffuse[skin], points[skin], True
     img_d, img_p, mask = (a.reshape(height, width, -1) for a in (img_d, img_p, mask))
-    focal = height / (2 * np.tan(np.radians(camera.fov_y) / 2))
-    nearest = depth.reshape(height, width)[mask[..., 0]].min()
+    # Pixels per world unit across the view at depth 1 (perspective) or at any depth.
+    focal = camera.projection_matrix(width / height, (width, height))[1, 1] * height / 2
+    nearest = 1.0 if camera.projection == "orthographic" else \
+        depth.reshape(height, width)[mask[..., 0]].min()
     half = int(min(_MAX_SCATTER_PX, np.ceil(reach / nearest * focal)))
     # Each Gaussian is normalised on its own (it carries its weight's share of the light):
     # sampled at pixel spacing, a sub-pixel Gaussian then rightly leaves its pixel as it is.
@@ -478,7 +482,7 @@ class _NoCaster:
         return _empty_hits(len(origins))
 
 
-def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, eye: np.ndarray,
+def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, origins: np.ndarray,
                        dirs: np.ndarray, t_opaque: np.ndarray, near: float, tiles: np.ndarray,
                        hdr: np.ndarray, offset: float) -> None:
     """Peel the blended layers in front of the opaque surface, nearest first, then composite
@@ -488,13 +492,14 @@ def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, eye: n
     active = np.arange(len(dirs))
     layers = []
     for _ in range(MAX_LAYERS):
-        k, t, u, v = gcaster.first_hit(np.broadcast_to(eye, (len(active), 3)), dirs[active],
+        k, t, u, v = gcaster.first_hit(origins[active], dirs[active],
                                        t_min[active], t_opaque[active])
         found = k >= 0
         if not found.any():
             break
         idx, k, t = active[found], k[found], t[found]
-        surface = _Surface.at(glass, k, u[found], v[found], eye + t[:, None] * dirs[idx], eye)
+        surface = _Surface.at(glass, k, u[found], v[found], origins[idx] + t[:, None] * dirs[idx],
+                              origins[idx])
         opacity = np.array([m.opacity for m in glass.materials])[glass.material[k]]
         layers.append((idx, _shade(scene, surface, tiles[idx], shadows, offset)[0], opacity))
         t_min[idx] = np.nextafter(t, np.inf) * (1 + 1e-12)     # past this layer
@@ -507,16 +512,23 @@ def _composite_blended(scene: Scene, glass: _Triangles, shadows: _Caster, eye: n
 
 
 def _primary_rays(camera: Camera, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """The eye and (H·W, 3) world directions through the pixel centres, scaled to unit length
-    along the view axis, so a hit's ray parameter is its linear view depth."""
+    """(H·W, 3) world origins and directions of the rays through the pixel centres, each
+    direction of unit length along the view axis and each origin on the plane through the
+    camera's position across it, so a hit's ray parameter is its linear view depth. The
+    origins are the eye (perspective) or spread over that plane (orthographic)."""
     x = (np.arange(width) + 0.5) / width * 2.0 - 1.0
     y = 1.0 - (np.arange(height) + 0.5) / height * 2.0
     ndc = np.stack(np.broadcast_arrays(x[None, :], y[:, None], -1.0, 1.0), axis=-1).reshape(-1, 4)
-    view = ndc @ np.linalg.inv(camera.projection_matrix(width / height)).T
-    view = view[:, :3] / view[:, 3:]
-    view /= -view[:, 2:]                        # the camera looks down −z
+    view = ndc @ np.linalg.inv(camera.projection_matrix(width / height, (width, height))).T
+    view = view[:, :3] / view[:, 3:]            # points on the near plane
     to_world = np.linalg.inv(camera.view_matrix())
-    return to_world[:3, 3], view @ to_world[:3, :3].T
+    if camera.projection == "orthographic":
+        origins = view * np.array([1.0, 1.0, 0.0])
+        dirs = np.broadcast_to(np.array([0.0, 0.0, -1.0]), view.shape)
+    else:
+        origins = np.zeros_like(view)
+        dirs = view / -view[:, 2:]              # the camera looks down −z
+    return origins @ to_world[:3, :3].T + to_world[:3, 3], dirs @ to_world[:3, :3].T
 
 
 def _display(hdr: np.ndarray, settings: Settings) -> np.ndarray:
@@ -538,7 +550,9 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
     supply only ``exposure`` and ``tonemap`` for ``frame.color``: nothing here is
     approximated. Blended parts are composited per pixel; skin scatters with d'Eon's profile
     (see the module docstring). ``frame.hdr`` is the radiance, ``frame.depth`` the linear view depth
-    (inf where no surface lies within [near, far]).
+    (inf where no surface lies within [near, far]); ``normal``, ``albedo``, ``instance`` and
+    ``semantic`` are those of the nearest opaque or skin surface, as on the GPU, and ``meta``
+    the frame's camera and tables.
     """
     start = time.perf_counter()
     for name, value in (("width", width), ("height", height)):   # as Renderer checks them
@@ -546,13 +560,14 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
             raise ContextError(f"{name}: expected a positive integer, got {value!r}")
     camera = camera or scene.camera or scene.frame_camera()
     settings = (settings or Settings()).layered(scene.settings or {})
-    eye, dirs = _primary_rays(camera, width, height)
+    origins, dirs = _primary_rays(camera, width, height)
     hdr = np.tile(np.asarray(scene.background, np.float64), (width * height, 1))
     depth = np.full(width * height, np.inf)
+    normal, albedo = np.zeros((width * height, 3)), np.zeros((width * height, 3))
+    instance = np.full(width * height, -1, np.int32)
 
     tris, glass = _Triangles.of(scene), _Triangles.of(scene, blended=True)
     caster = None
-    origins = np.broadcast_to(eye, dirs.shape)
     row, col = np.divmod(np.arange(width * height), width)
     tiles = row // _TILE * (width // _TILE + 1) + col // _TILE
     scale = max(t.scale() for t in (tris, glass) if t is not None) if (tris or glass) else 1.0
@@ -560,15 +575,17 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
         caster = _caster(tris.v0, tris.e1, tris.e2, scale)
         k, t, u, v = caster.first_hit(origins, dirs, camera.near, camera.far)
         hit = np.flatnonzero(k >= 0)
-        surface = _Surface.at(tris, k[hit], u[hit], v[hit], eye + t[hit, None] * dirs[hit], eye)
+        surface = _Surface.at(tris, k[hit], u[hit], v[hit], origins[hit] + t[hit, None] * dirs[hit],
+                              origins[hit])
         hdr[hit], diffuse = _shade(scene, surface, tiles[hit], caster, SHADOW_OFFSET * scale)
         depth[hit] = t[hit]
+        normal[hit], albedo[hit], instance[hit] = surface.normals, surface.albedo, tris.instance[k[hit]]
         skin = np.array([m.kind == "skin" for m in tris.materials])[tris.material[k[hit]]]
         if skin.any():
             _scatter_skin(hdr, diffuse, surface.points, hit, skin, depth, camera, width, height,
                           settings.sss.width)
     if glass is not None:
-        _composite_blended(scene, glass, caster or _NoCaster(), eye, dirs, np.minimum(depth, camera.far),
+        _composite_blended(scene, glass, caster or _NoCaster(), origins, dirs, np.minimum(depth, camera.far),
                            camera.near, tiles, hdr, SHADOW_OFFSET * scale)
 
     assert np.isfinite(hdr).all(), "rawk.reference produced a non-finite radiance (a bug)"
@@ -576,5 +593,10 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
     stats = {"stages": ["reference"], "cpu_ms": (time.perf_counter() - start) * 1e3,
              "renderer": "rawk.reference (numpy float64)",
              "ray_caster": "embree" if isinstance(caster, _TrimeshCaster) else "numpy"}
+    meta = frame_meta(scene, camera, width, height)
+    instance = instance.reshape(height, width)
     return Frame(_display(hdr, settings), hdr.astype(np.float32),
-                 depth.reshape(height, width).astype(np.float32), stats)
+                 depth.reshape(height, width).astype(np.float32), stats,
+                 normal.reshape(height, width, 3).astype(np.float32),
+                 albedo.reshape(height, width, 3).astype(np.float32), instance,
+                 semantic_from_instance(instance, meta), meta)

@@ -104,6 +104,28 @@ def _class_rows(cls: type, **kwargs) -> list[Row]:
     return _field_rows(cls._fields, inspect.signature(cls.__init__), **kwargs)
 
 
+def _camera_rows() -> list[Row]:
+    """A camera's keys: the Camera fields, then the pose that may place it instead (so no
+    key is required by itself: _camera_object says which sets are)."""
+    rows = _class_rows(Camera, required_ok=False)
+    for key, field in scene.POSE_FIELDS.items():
+        rows.append(Row(key, field.schema, False, field.default, key != "convention", field.unit,
+                        field.doc))
+    return rows
+
+
+def _camera_object(rows: list[Row], placed: bool) -> dict:
+    """A camera placed by `position` and `target` or by `cam_to_world` (`placed`: one of them
+    must be there), never both."""
+    extra: dict[str, Any] = {
+        "dependentRequired": {"convention": ["cam_to_world"]},
+        "if": {"required": ["cam_to_world"]},
+        "then": {"properties": {"position": False, "target": False, "up": False}}}
+    if placed:
+        extra["anyOf"] = [{"required": ["position", "target"]}, {"required": ["cam_to_world"]}]
+    return _object(rows, **extra)
+
+
 def _top_rows() -> list[Row]:
     fields = {r.key: r for r in _class_rows(Scene)}
     rows = []
@@ -226,7 +248,6 @@ def _plain(text: str) -> str:
 
 
 def _defs() -> dict[str, dict]:
-    camera = _class_rows(Camera)
     params = _primitive_rows()
     mesh_rows = _mesh_rows()
     source = {r.key: r for r in mesh_rows if r.key in _MESH_SOURCE}
@@ -268,7 +289,7 @@ def _defs() -> dict[str, dict]:
                             "description": f"The {prefix}.* settings as one object."}
 
     return {
-        "camera": _object(camera),
+        "camera": _camera_object(_camera_rows(), placed=True),
         "material": _object(_class_rows(Material)),
         "mesh": mesh,
         "transform": _object(_transform_rows(),
@@ -290,7 +311,7 @@ def job_schema() -> dict:
     defs = _defs()
     top = scene_schema()
     defs["scene"] = {k: v for k, v in top.items() if k not in ("$schema", "$defs")}
-    defs["camera_overrides"] = _object(_class_rows(Camera, required_ok=False))
+    defs["camera_overrides"] = _camera_object(_camera_rows(), placed=False)
     outputs = [{"required": [k]} for k in batch.OUTPUTS]
     return {"$schema": DIALECT, "title": "rawk batch job",
             "description": "One line of a rawk batch job file (docs/scene-format.md).",
@@ -302,6 +323,8 @@ def job_schema() -> dict:
 
 def describe(schema: dict, plural: bool = False) -> str:
     """A schema fragment in words, as the tables' type column shows it."""
+    if "$comment" in schema:     # a shape the words below cannot tell says itself
+        return schema["$comment"]
     if "$ref" in schema:
         name = schema["$ref"].rsplit("/", 1)[1]
         name = "camera" if name == "camera_overrides" else name
@@ -401,7 +424,7 @@ def tables() -> dict[str, str]:
     params = _primitive_rows()
     return {
         "top": _table(_top_rows()),
-        "camera": _table(_class_rows(Camera)),
+        "camera": _table(_camera_rows()),
         "material": _table(_class_rows(Material)),
         "mesh": _table(_mesh_rows()),
         "primitives": _table([r for r, _ in params],

@@ -4,6 +4,7 @@
 // and the material id (geometry.py MATERIAL_ID) for passes that select pixels by material.
 // ---------------------------------------------------------------------------------------
 uniform float u_material;     // material id, exact in the fp16 target
+uniform float u_orthographic; // 1: orthographic camera (gl_FragCoord.w is 1)
 uniform sampler2D s_albedo;   // sRGB8_ALPHA8: the hardware decodes to linear
 
 in vec3 v_position;
@@ -22,6 +23,10 @@ layout(location = 0) out vec4 o_normal;    // xyz view-space normal, w specular 
 layout(location = 1) out vec4 o_albedo;    // rgb linear albedo, a material id
 layout(location = 2) out vec4 o_specular;  // rgb specular colour
 layout(location = 3) out float o_depth;    // linear view depth (> 0; 0 = nothing hit)
+#if IDS
+flat in int v_instance;
+layout(location = 4) out int o_instance;   // the MeshInstance id (-1 where nothing was hit)
+#endif
 
 void main() {
     vec3 n = v_normal;
@@ -40,7 +45,11 @@ void main() {
 #endif
     o_albedo = vec4(albedo, u_material);
     o_specular = vec4(v_specular.rgb, 1.0);
+#if IDS
+    o_instance = v_instance;
+#endif
     // 1/w from the rasteriser is the view depth of a perspective projection, exact to fp32;
-    // interpolating -v_position.z over a kilometre-wide triangle is off by ~2e-4.
-    o_depth = 1.0 / gl_FragCoord.w;
+    // interpolating -v_position.z over a kilometre-wide triangle is off by ~2e-4. An
+    // orthographic w is 1, and -v_position.z is linear in screen space there: exact too.
+    o_depth = u_orthographic > 0.5 ? -v_position.z : 1.0 / gl_FragCoord.w;
 }
