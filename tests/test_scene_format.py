@@ -77,7 +77,7 @@ def test_every_loader_key_is_documented_and_in_the_schema():
     doc = scene_format.DOC.read_text()
     objects = {
         "top": (SCENE_SCHEMA, scene._TOP_KEYS),
-        "camera": (defs["camera"], sum(scene._CAMERA_KEYS, ())),
+        "camera": (defs["camera"], scene._CAMERA_KEYS),
         "material": (defs["material"], scene._MATERIAL_KEYS),
         "transform": (defs["transform"], scene._TRANSFORM_KEYS + ("matrix",)),
         "light": (defs["light"], ("type",) + sum((sum(k, ()) for k in scene._LIGHT_KEYS.values()), ())),
@@ -291,7 +291,7 @@ BROKEN_JOBS = {
     "no output": {"scene": "scene.json"},
     "scene as a number": {"scene": 3, "out": "a.png"},
     "wrong suffix": {"scene": "scene.json", "out": "a.jpg"},
-    "PNG for depth": {"scene": "scene.json", "depth": "d.png"},
+    "JPEG for depth": {"scene": "scene.json", "depth": "d.jpg"},
     "absolute output": {"scene": "scene.json", "out": "/tmp/a.png"},
     "output outside the folder": {"scene": "scene.json", "out": "../a.png"},
     "output named by its suffix only": {"scene": "scene.json", "out": "sub/.png"},
