@@ -16,16 +16,25 @@ import moderngl
 from .errors import ContextError
 
 GL_REQUIRED = 330
+GL_COMPUTE = 430      # compute shaders: light_bounds=compute
 _DEBIAN_HINT = "install the Debian packages libegl1 and libgl1-mesa-dri (or your GPU vendor's EGL driver)"
 
 
 def create_headless(gpu: int | None = None) -> moderngl.Context:
-    """A standalone OpenGL >= 3.3 core context on EGL device ``gpu`` (default: the first)."""
+    """A standalone OpenGL core context on EGL device ``gpu`` (default: the first): 4.3
+    (compute shaders) where the driver offers it, else 3.3, the baseline."""
     kwargs = {"backend": "egl", "require": GL_REQUIRED}
     if gpu is not None:
         if not isinstance(gpu, int) or isinstance(gpu, bool) or gpu < 0:
             raise ContextError(f"gpu: expected a device index >= 0, got {gpu!r}")
         kwargs["device_index"] = gpu
+    try:
+        # A driver may hand a 3.3 request exactly 3.3 (as the spec allows): ask for 4.3 first.
+        ctx = moderngl.create_standalone_context(**{**kwargs, "require": GL_COMPUTE})
+    except Exception:  # noqa: BLE001 - no 4.3 here (or no EGL): the 3.3 request says which
+        ctx = None
+    if ctx is not None:
+        return _checked(ctx)
     try:
         ctx = moderngl.create_standalone_context(**kwargs)
     except Exception as e:  # glcontext raises bare Exception with the driver's words
@@ -36,6 +45,10 @@ def create_headless(gpu: int | None = None) -> moderngl.Context:
             raise ContextError(f"EGL: {msg}") from e
         raise ContextError(f"could not create an OpenGL {GL_REQUIRED // 100}.{GL_REQUIRED % 100 // 10} "
                            f"core context through EGL ({msg}); {_DEBIAN_HINT}") from e
+    return _checked(ctx)
+
+
+def _checked(ctx: moderngl.Context) -> moderngl.Context:
     if ctx.version_code < GL_REQUIRED:
         version = ctx.info.get("GL_VERSION", ctx.version_code)
         ctx.release()

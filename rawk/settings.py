@@ -97,8 +97,11 @@ class LightingSettings(_Group):
         "shader (full screen when the camera is inside); `fullscreen` shades every pixel for "
         "every light (the unbounded comparison); `tiled` bins the same boxes into "
         "`light_tile`-pixel tiles on the CPU and shades each pixel once, looping over its "
-        "tile's lights (no per-light blending; shadowed lights keep `gs` boxes).",
-        presets="gs", choices=("gs", "fullscreen", "tiled"))
+        "tile's lights (no per-light blending; shadowed lights keep `gs` boxes); `compute` "
+        "does the same in a GL 4.3 compute shader with the lists built on the GPU (16-pixel "
+        "tiles culled against their depth range, shadowed lights included), and runs `gs` "
+        "where the context has no GL 4.3.",
+        presets="gs", choices=("gs", "fullscreen", "tiled", "compute"))
     light_tile: int = option("Tile size in pixels of `light_bounds=tiled`.", presets=16,
                              lo=4, hi=256, type=int)
     transparency: str = option(

@@ -1,8 +1,9 @@
 """GLSL loader: ``#include`` once, a generated ``#define`` block, ``#line`` for errors.
 
 Shaders live as files under ``glsl/`` (shipped in the wheel as the ``rawk.glsl`` package).
-A source is assembled as ``#version 330 core``, the defines, then the file with each
-``#include "x.glsl"`` replaced by that file (once per program). Every chunk starts with
+A source is assembled as ``#version 330 core`` (``#version 430 core`` for a compute shader,
+``*.comp``), the defines, then the file with each ``#include "x.glsl"`` replaced by that file
+(once per program). Every chunk starts with
 ``#line 1 <n>`` where n indexes the list of files, so a driver message like ``3:12(5)``
 maps back to ``glsl/include/lighting.glsl`` line 12.
 """
@@ -51,7 +52,8 @@ def _define_value(value) -> str:
 def assemble(name: str, defines: Mapping[str, object]) -> tuple[str, list[str]]:
     """Source text of ``glsl/<name>`` and the list of files its ``#line`` numbers index."""
     files: list[str] = []
-    out = ["#version 330 core"]
+    # Compute shaders are GL 4.3; everything else stays within the GL 3.3 baseline.
+    out = ["#version 430 core" if name.endswith(".comp") else "#version 330 core"]
     out += [f"#define {k} {_define_value(v)}" for k, v in sorted(defines.items())]
 
     def emit(fname: str) -> None:
@@ -93,7 +95,7 @@ class ProgramCache:
 
     def __init__(self, ctx: moderngl.Context) -> None:
         self.ctx = ctx
-        self._cache: dict[tuple, moderngl.Program] = {}
+        self._cache: dict[tuple, moderngl.Program | moderngl.ComputeShader] = {}
 
     def get(self, vertex: str, fragment: str | None = None, geometry: str | None = None,
             defines: Mapping[str, object] | None = None, varyings: tuple[str, ...] = ()) -> moderngl.Program:
@@ -113,6 +115,21 @@ class ProgramCache:
                 names = ", ".join(n for n in (vertex, geometry, fragment) if n)
                 raise ContextError(f"GLSL program ({names}) failed to build:\n"
                                    f"{_explain(str(e), files)}") from None
+            self._cache[key] = prog
+        return prog
+
+    def compute(self, name: str, defines: Mapping[str, object] | None = None) -> moderngl.ComputeShader:
+        """The compute shader ``glsl/<name>`` (GL 4.3), built once per set of defines."""
+        defines = dict(defines or {})
+        key = ("compute", name, tuple(sorted((k, _define_value(v)) for k, v in defines.items())))
+        prog = self._cache.get(key)
+        if prog is None:
+            source, files = assemble(name, defines)
+            try:
+                prog = self.ctx.compute_shader(source)
+            except moderngl.Error as e:
+                raise ContextError(f"GLSL compute shader ({name}) failed to build:\n"
+                                   f"{_explain(str(e), {'compute_shader': files})}") from None
             self._cache[key] = prog
         return prog
 

@@ -1,5 +1,7 @@
 """Light pass: all lights in one draw, each a point the geometry shader turns into its
-ellipsoid's screen box, summed additively into the light buffer (Engel's light pre-pass)."""
+ellipsoid's screen box, summed additively into the light buffer (Engel's light pre-pass);
+or one tiled pass (``tiled``, lists binned on the CPU; ``compute``, lists built on the GPU
+by a GL 4.3 compute shader, see compute.py)."""
 from __future__ import annotations
 
 import moderngl
@@ -7,26 +9,31 @@ import numpy as np
 
 from ..errors import SettingsError
 from .base import Stage, Target
+from .compute import ComputeLights, light_path
 from .tiled import VEC4S, TiledLights, block_lights
 
 
 class LightingStage(Stage):
     """Unshadowed lights in one draw (or one tiled pass); shadowed lights in one draw per
-    shadow batch."""
+    shadow batch. With ``compute`` every light in one dispatch (one more per later shadow
+    batch)."""
     name = "lighting"
 
     def __init__(self) -> None:
         self._tiled = TiledLights()
+        self._compute = ComputeLights()
 
     @property
     def nbytes(self) -> int:
-        return self._tiled.nbytes
+        return self._tiled.nbytes + self._compute.nbytes
 
     def release(self) -> None:
         self._tiled.release()
+        self._compute.release()
 
     def reads(self, settings):
-        # "zbuffer" is the depth attachment (tested, not written; see light.geom).
+        # "zbuffer" is the depth attachment (tested, not written; see light.geom). The
+        # compute pass reads only the first two, but falls back to the boxes without GL 4.3.
         return ("gbuffer.normal", "depth", "zbuffer")
 
     def writes(self, settings):
@@ -40,12 +47,21 @@ class LightingStage(Stage):
 
     def execute(self, io) -> None:
         s, view, ctx = io.settings, io.view, io.ctx
+        path = light_path(ctx, s)
+        if path == "compute" and self.count_pixels:
+            path = "gs"                         # light_fragments() counts the boxes' fragments
+        io.stats["light_path"] = path
+        if path == "compute":
+            self._tiled.release()
+            self._compute.run(io)
+            return
+        self._compute.release()
         rgb = s.specular == "rgb"
         fbo = io.framebuffer(["light", "light.specular"] if rgb else ["light"], "zbuffer")
         fbo.use()
         depth_mask = fbo.depth_mask
         fbo.depth_mask = False
-        if io.gpu.light_count and s.light_bounds == "tiled":
+        if io.gpu.light_count and path == "tiled":
             self._tiled_pass(io)                # writes every pixel: no clear
         else:
             self._tiled.release()

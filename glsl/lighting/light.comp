@@ -1,0 +1,167 @@
+// ---------------------------------------------------------------------------------------
+// Compute light pass (light_bounds=compute, rawk/stages/compute.py): tiled deferred
+// lighting with the lists built on the GPU (Lauritzen, "Deferred Rendering for Current and
+// Future Rendering Pipelines", SIGGRAPH 2010; Andersson, "DirectX 11 Rendering in
+// Battlefield 3", GDC 2011; Olsson & Assarsson, "Tiled Shading", JGT 2011). One work group
+// is one TILE x TILE tile of the light buffer:
+//   1. the tile's depth range: min/max of its pixels' linear depth, in shared memory;
+//   2. per chunk of CHUNK lights, every invocation tests some of the chunk's ellipsoids
+//      against the tile's frustum (four side planes through the eye, the depth range) and
+//      sets their bits in a shared mask: a list in light order that cannot overflow;
+//   3. each pixel sums the chunk's listed lights in fp32 registers with light.frag's model,
+//   and the sums are stored once (imageStore): the light buffer light.frag's blending builds,
+//   RGB = sum Att N.L C,  A = sum lum(Att N.L (N.H)^n C)   (with SPECULAR_RGB also the RGB sum)
+// in the same order (light order), so with rgba32f the two agree to fp32 rounding.
+// With ACCUMULATE the sums are added to the buffer's contents (later shadow batches).
+// ---------------------------------------------------------------------------------------
+#include "lighting.glsl"
+#if SHADOWS
+#include "shadow.glsl"
+uniform mat3 u_view_to_world;   // rotation part of the inverse view matrix
+uniform float u_bias;           // normal offset, in shadow-map texels at the receiver
+#endif
+
+layout(local_size_x = TILE, local_size_y = TILE) in;
+
+// Seven vec4 a light (light_list.vert): (centre, r), (to_unit col 0, g), (col 1, b),
+// (col 2, shadow layer or -1), (semi-axis 0, shadow extent), (semi-axis 1, 0), (semi-axis 2, 0).
+layout(std430, binding = 0) readonly buffer Lights {
+    vec4 u_lights[];
+};
+uniform int u_first;          // this dispatch shades lights [u_first, u_first + u_count)
+uniform int u_count;
+
+uniform sampler2D s_normal;   // xyz normal, w specular power
+uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
+uniform ivec2 u_size;         // viewport, pixels
+uniform vec2 u_viewport;      // the same, as floats
+uniform vec2 u_ray;           // (1/P[0][0], 1/P[1][1]): NDC -> view-space slope
+
+#if ACCUMULATE
+layout(IMAGE_FORMAT, binding = 0) uniform image2D i_light;
+#if SPECULAR_RGB
+layout(IMAGE_FORMAT, binding = 1) uniform image2D i_specular;
+#endif
+#else
+layout(IMAGE_FORMAT, binding = 0) writeonly uniform image2D i_light;
+#if SPECULAR_RGB
+layout(IMAGE_FORMAT, binding = 1) writeonly uniform image2D i_specular;
+#endif
+#endif
+
+const uint THREADS = uint(TILE * TILE);
+const uint WORDS = uint(CHUNK / 32);   // mask words of one chunk (Python keeps it <= THREADS)
+
+shared uint tile_zmin;          // float bits of the tile's depth range: positive floats
+shared uint tile_zmax;          // order as their bits do, so uint atomics reduce them
+shared uint tile_mask[WORDS];   // bit j: light u_first + chunk + j reaches the tile
+
+// Culling margin: the plane, support and depth terms are each a few fp32 roundings off; a
+// light kept by the margin costs only its tests per pixel, one dropped would lose light.
+const float MARGIN = 1e-4;
+
+// Whether the ellipsoid (centre c, semi-axes a) can reach a surface of this tile: for a
+// plane through the eye with normal m, its farthest point lies at dot(m, c) + |A^T m|.
+// The tile's side planes keep view points with kmin <= (x, y) / depth <= kmax.
+bool reaches(vec3 c, mat3 a, vec2 kmin, vec2 kmax, float zmin, float zmax) {
+    vec3 m[4] = vec3[](vec3(1.0, 0.0, kmin.x), vec3(-1.0, 0.0, -kmax.x),
+                       vec3(0.0, 1.0, kmin.y), vec3(0.0, -1.0, -kmax.y));
+    for (int k = 0; k < 4; ++k) {
+        vec3 at_m = m[k] * a;                     // A^T m
+        float reach = length(at_m);
+        if (dot(m[k], c) + reach * (1.0 + MARGIN) < -MARGIN * abs(dot(m[k], c))) return false;
+    }
+    float rz = length(vec3(a[0].z, a[1].z, a[2].z));   // half extent along view z
+    float slack = MARGIN * (abs(c.z) + rz);
+    return c.z - rz <= -zmin + slack && c.z + rz >= -zmax - slack;
+}
+
+void main() {
+    ivec2 texel = ivec2(gl_GlobalInvocationID.xy);
+    bool inside = all(lessThan(texel, u_size));
+    uint local = gl_LocalInvocationIndex;
+    if (local == 0u) {
+        tile_zmin = 0xffffffffu;
+        tile_zmax = 0u;
+    }
+    barrier();
+    float depth = inside ? texelFetch(s_depth, texel, 0).r : 0.0;
+    bool hit = depth > 0.0;                      // also false for NaN
+    if (hit) {
+        atomicMin(tile_zmin, floatBitsToUint(depth));
+        atomicMax(tile_zmax, floatBitsToUint(depth));
+    }
+    barrier();
+    vec4 sum = vec4(0.0);
+#if SPECULAR_RGB
+    vec3 spec = vec3(0.0);
+#endif
+#if ACCUMULATE
+    // Onto the buffer's contents first, as blending adds each light to them in turn.
+    if (inside) {
+        sum = imageLoad(i_light, texel);
+#if SPECULAR_RGB
+        spec = imageLoad(i_specular, texel).rgb;
+#endif
+    }
+#endif
+    if (tile_zmax != 0u) {                       // the same for the whole group: barriers stay uniform
+        float zmin = uintBitsToFloat(tile_zmin), zmax = uintBitsToFloat(tile_zmax);
+        // The tile's side planes, as slopes x/depth (and y/depth) at its pixel edges.
+        vec2 lo = vec2(gl_WorkGroupID.xy * uint(TILE));
+        vec2 hi = min(lo + float(TILE), u_viewport);
+        vec2 k0 = (lo / u_viewport * 2.0 - 1.0) * u_ray, k1 = (hi / u_viewport * 2.0 - 1.0) * u_ray;
+        vec2 kmin = min(k0, k1), kmax = max(k0, k1);   // u_ray.y < 0 (the flipped projection)
+
+        vec4 np = hit ? texelFetch(s_normal, texel, 0) : vec4(0.0, 0.0, 1.0, 0.0);
+        vec2 ndc = (vec2(texel) + 0.5) / u_viewport * 2.0 - 1.0;   // gl_FragCoord.xy of light.frag
+        vec3 p = vec3(ndc * u_ray * depth, -depth);
+        vec3 n = normalize(np.xyz);              // fp16 storage: renormalise (light.frag)
+        for (int chunk = 0; chunk < u_count; chunk += CHUNK) {
+            if (local < WORDS) tile_mask[local] = 0u;
+            barrier();
+            for (uint j = local; j < uint(CHUNK); j += THREADS) {
+                int i = chunk + int(j);
+                if (i >= u_count) break;
+                int b = 7 * (u_first + i);
+                mat3 a = mat3(u_lights[b + 4].xyz, u_lights[b + 5].xyz, u_lights[b + 6].xyz);
+                if (reaches(u_lights[b].xyz, a, kmin, kmax, zmin, zmax))
+                    atomicOr(tile_mask[j >> 5u], 1u << (j & 31u));
+            }
+            barrier();
+            for (uint w = 0u; hit && w < WORDS; ++w) {
+                uint bits = tile_mask[w];
+                while (bits != 0u) {
+                    int bit = findLSB(bits);
+                    bits &= bits - 1u;
+                    int b = 7 * (u_first + chunk + int(w) * 32 + bit);
+                    vec4 l0 = u_lights[b], l1 = u_lights[b + 1], l2 = u_lights[b + 2], l3 = u_lights[b + 3];
+                    LightTerms t;
+                    if (!light_terms(p, n, np.w, l0.xyz, mat3(l1.xyz, l2.xyz, l3.xyz), t)) continue;
+                    float vis = 1.0;
+#if SHADOWS
+                    if (l3.w >= 0.0) {
+                        // light.frag's lookup: normal offset of u_bias texels at the receiver.
+                        vec3 lv = p - l0.xyz;
+                        vec3 offset = n * (u_bias * 2.0 * length(lv) / u_shadow_res);
+                        vec3 l_world = u_view_to_world * (lv + offset);
+                        vis = shadow_visibility(l_world, length(l_world) / u_lights[b + 4].w, int(l3.w));
+                        if (vis <= 0.0) continue;
+                    }
+#endif
+                    vec3 diffuse = vis * t.diffuse * vec3(l0.w, l1.w, l2.w);
+                    sum += vec4(diffuse, lum(diffuse * t.specular));
+#if SPECULAR_RGB
+                    spec += diffuse * t.specular;
+#endif
+                }
+            }
+            barrier();                           // the mask is read before the next chunk clears it
+        }
+    }
+    if (!inside) return;
+    imageStore(i_light, texel, sum);
+#if SPECULAR_RGB
+    imageStore(i_specular, texel, vec4(spec, 0.0));
+#endif
+}
