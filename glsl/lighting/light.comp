@@ -14,6 +14,15 @@
 // in the same order (light order), so with rgba32f the two agree to fp32 rounding.
 // With ACCUMULATE the sums are added to the buffer's contents (later shadow batches).
 // ---------------------------------------------------------------------------------------
+// Every invocation of a group reads the same list: saying so (readFirstInvocationARB) lets
+// a SIMD compiler load each listed light once per group of lanes instead of once per lane
+// (llvmpipe: 2-3x the pass). Without GL_ARB_shader_ballot the value is used as it is.
+#extension GL_ARB_shader_ballot : enable
+#ifdef GL_ARB_shader_ballot
+#define GROUP_UNIFORM(x) readFirstInvocationARB(x)
+#else
+#define GROUP_UNIFORM(x) (x)
+#endif
 #include "lighting.glsl"
 #if SHADOWS
 #include "shadow.glsl"
@@ -55,6 +64,12 @@ const uint WORDS = uint(CHUNK / 32);   // mask words of one chunk (Python keeps 
 shared uint tile_zmin;          // float bits of the tile's depth range: positive floats
 shared uint tile_zmax;          // order as their bits do, so uint atomics reduce them
 shared uint tile_mask[WORDS];   // bit j: light u_first + chunk + j reaches the tile
+shared uint tile_base[WORDS];   // list position of each word's first set bit
+shared uint tile_count;         // lights listed this chunk
+shared vec4 tile_lights[4 * CHUNK];   // their first four vec4 (centre, to_unit, colour, layer)
+#if SHADOWS
+shared float tile_extent[CHUNK];
+#endif
 
 // Culling margin: the plane, support and depth terms are each a few fp32 roundings off; a
 // light kept by the margin costs only its tests per pixel, one dropped would lose light.
@@ -129,34 +144,52 @@ void main() {
                     atomicOr(tile_mask[j >> 5u], 1u << (j & 31u));
             }
             barrier();
-            for (uint w = 0u; hit && w < WORDS; ++w) {
-                uint bits = tile_mask[w];
-                while (bits != 0u) {
-                    int bit = findLSB(bits);
-                    bits &= bits - 1u;
-                    int b = 7 * (u_first + chunk + int(w) * 32 + bit);
-                    vec4 l0 = u_lights[b], l1 = u_lights[b + 1], l2 = u_lights[b + 2], l3 = u_lights[b + 3];
-                    LightTerms t;
-                    if (!light_terms(p, n, np.w, l0.xyz, mat3(l1.xyz, l2.xyz, l3.xyz), t)) continue;
-                    float vis = 1.0;
-#if SHADOWS
-                    if (l3.w >= 0.0) {
-                        // light.frag's lookup: normal offset of u_bias texels at the receiver.
-                        vec3 lv = p - l0.xyz;
-                        vec3 offset = n * (u_bias * 2.0 * length(lv) / u_shadow_res);
-                        vec3 l_world = u_view_to_world * (lv + offset);
-                        vis = shadow_visibility(l_world, length(l_world) / u_lights[b + 4].w, int(l3.w));
-                        if (vis <= 0.0) continue;
-                    }
-#endif
-                    vec3 diffuse = vis * t.diffuse * vec3(l0.w, l1.w, l2.w);
-                    sum += vec4(diffuse, lum(diffuse * t.specular));
-#if SPECULAR_RGB
-                    spec += diffuse * t.specular;
-#endif
+            if (local == 0u) {                   // list position of each mask word's first light
+                uint total = 0u;
+                for (uint w = 0u; w < WORDS; ++w) {
+                    tile_base[w] = total;
+                    total += uint(bitCount(tile_mask[w]));
                 }
+                tile_count = total;
             }
-            barrier();                           // the mask is read before the next chunk clears it
+            barrier();
+            // The listed lights' shading terms into shared memory, in light order: every pixel
+            // reads each of them, and storage-buffer loads cost more than the lighting on llvmpipe.
+            for (uint j = local; j < uint(CHUNK); j += THREADS) {
+                uint word = tile_mask[j >> 5u], bit = 1u << (j & 31u);
+                if ((word & bit) == 0u) continue;
+                uint slot = tile_base[j >> 5u] + uint(bitCount(word & (bit - 1u)));
+                int b = 7 * (u_first + chunk + int(j));
+                for (int k = 0; k < 4; ++k) tile_lights[4u * slot + uint(k)] = u_lights[b + k];
+#if SHADOWS
+                tile_extent[slot] = u_lights[b + 4].w;
+#endif
+            }
+            barrier();
+            uint count = GROUP_UNIFORM(tile_count);
+            for (uint k = 0u; k < count; ++k) {
+                vec4 l0 = tile_lights[4u * k], l1 = tile_lights[4u * k + 1u];
+                vec4 l2 = tile_lights[4u * k + 2u], l3 = tile_lights[4u * k + 3u];
+                LightTerms t;
+                if (!hit || !light_terms(p, n, np.w, l0.xyz, mat3(l1.xyz, l2.xyz, l3.xyz), t)) continue;
+                float vis = 1.0;
+#if SHADOWS
+                if (l3.w >= 0.0) {
+                    // light.frag's lookup: normal offset of u_bias texels at the receiver.
+                    vec3 lv = p - l0.xyz;
+                    vec3 offset = n * (u_bias * 2.0 * length(lv) / u_shadow_res);
+                    vec3 l_world = u_view_to_world * (lv + offset);
+                    vis = shadow_visibility(l_world, length(l_world) / tile_extent[k], int(l3.w));
+                    if (vis <= 0.0) continue;        // light.frag discards: adds nothing
+                }
+#endif
+                vec3 diffuse = vis * t.diffuse * vec3(l0.w, l1.w, l2.w);
+                sum += vec4(diffuse, lum(diffuse * t.specular));
+#if SPECULAR_RGB
+                spec += diffuse * t.specular;
+#endif
+            }
+            barrier();                           // the list is read before the next chunk's
         }
     }
     if (!inside) return;

@@ -25,7 +25,7 @@ LIGHT_VARYINGS = tuple(f"t_light{i}" for i in range(LIGHT_VEC4S))
 TILE = 16
 # Lights tested per round of a work group: 4 per invocation, a 128-byte shared mask. Any
 # number of lights is a sequence of rounds, so the per-tile list never overflows.
-CHUNK = 1024
+CHUNK = 256
 # Storage-buffer ranges start at multiples of 16 records (1,792 bytes = 7 x 256), which
 # meets any GL_SHADER_STORAGE_BUFFER_OFFSET_ALIGNMENT (at most 256 by the spec).
 ALIGN_LIGHTS = 16
