@@ -100,7 +100,8 @@ def _parser() -> argparse.ArgumentParser:
     j.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting for every job (repeatable; a job's own settings win)")
 
-    sub.add_parser("info", help="GL vendor, renderer, version, limits and the shadow path auto picks")
+    sub.add_parser("info", help="GL vendor, renderer, version, limits, the shadow path auto picks "
+                   "and the light path that runs")
     return p
 
 
@@ -220,6 +221,11 @@ def _info(args) -> int:
         probe.add_mesh(primitive("plane", size=[4, 4]), material=Material())
         probe.add_light(PointLight(position=(0, 1, 0), radius=2, shadows=True))
         print(f"shadow.path auto: {r.render(probe).stats['shadow_path']}")
+        # light_bounds=compute needs GL 4.3; without it the box path runs.
+        from .stages.compute import compute_available, light_path
+        print(f"compute shaders (GL 4.3): {'yes' if compute_available(r.ctx) else 'no'}")
+        print(f"light path: {light_path(r.ctx, r.settings)} (light_bounds={r.settings.light_bounds}); "
+              f"light_bounds=compute runs {light_path(r.ctx, r.settings.replace({'light_bounds': 'compute'}))}")
     return 0
 
 

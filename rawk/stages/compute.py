@@ -37,6 +37,12 @@ def compute_available(ctx: moderngl.Context) -> bool:
     return ctx.version_code >= COMPUTE_REQUIRED
 
 
+def bind_lights(ctx: moderngl.Context) -> int:
+    """Lights one storage-buffer binding holds (GL 4.3 guarantees 16 MiB: 149,792); a frame
+    with more dispatches in parts that add up."""
+    return ctx.info["GL_MAX_SHADER_STORAGE_BLOCK_SIZE"] // RECORD_BYTES // ALIGN_LIGHTS * ALIGN_LIGHTS
+
+
 def light_path(ctx: moderngl.Context, settings) -> str:
     """The light pass that runs for ``settings`` on ``ctx``: ``compute`` falls back to ``gs``
     where the context has no GL 4.3."""
@@ -104,7 +110,7 @@ class ComputeLights:
         if not dispatches:
             dispatches.append((0, 0, None))          # no light on screen: write zeros
         accumulate = False
-        per_bind = ctx.info["GL_MAX_SHADER_STORAGE_BLOCK_SIZE"] // RECORD_BYTES // ALIGN_LIGHTS * ALIGN_LIGHTS
+        per_bind = bind_lights(ctx)
         for start, count, prepare in dispatches:
             if prepare is not None:                  # renders this batch's maps: state is theirs
                 prepare()

@@ -1,0 +1,223 @@
+"""light_bounds=compute (GL 4.3, llvmpipe offers 4.5): the light buffer the compute pass
+writes against the one the per-light boxes (gs) blend, and the fallback without GL 4.3."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_render import TOP, bounded_scene, exact_plane, plane_scene, random_lights
+from test_shadows import many_shadowed_lights
+
+import rawk
+from rawk.stages import compute
+from rawk.stages.compute import compute_available
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture
+def cctx(gl_ctx):
+    """The session's context, where it runs compute shaders."""
+    if not compute_available(gl_ctx):
+        pytest.skip("this driver offers no GL 4.3: only the fallback can be tested")
+    return gl_ctx
+
+
+def light_buffers(gl_ctx, scene, width, height, **settings):
+    """(frame, {slot: float32 (H, W, 4)}) of the light buffer after one frame; rgba8 as
+    0..1."""
+    overrides = {k.replace("__", "."): v for k, v in settings.items()}
+    assert gl_ctx.error == "GL_NO_ERROR"
+    with rawk.Renderer(width, height, settings=rawk.Settings.from_dict(overrides), ctx=gl_ctx,
+                       strict_gl=True) as r:
+        frame = r.render(scene)
+        out = {}
+        for slot in ("light", "light.specular"):
+            tex = r.pipeline.textures.get(slot)
+            if tex is None:
+                continue
+            dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32}[tex.dtype]
+            data = np.frombuffer(tex.read(), dtype).reshape(tex.height, tex.width, 4).astype(np.float32)
+            out[slot] = data / 255.0 if dtype is np.uint8 else data
+    assert gl_ctx.error == "GL_NO_ERROR"
+    return frame, out
+
+
+def assert_same_light(gl_ctx, scene, width, height, **settings):
+    """The compute pass against gs: equal within 1e-4 relative in rgba32f. In rgba16f and
+    rgba8 the boxes round at every blend and the compute pass once, so it is held to the
+    rgba32f sums of gs converted once to the format: one unit in the last place (GL leaves
+    the rounding of the conversion to the implementation; llvmpipe truncates to fp16)."""
+    settings = {"light_buffer": "rgba32f", **settings}
+    fmt = settings["light_buffer"]
+    frame, got = light_buffers(gl_ctx, scene, width, height, light_bounds="compute", **settings)
+    assert frame.stats["light_path"] == "compute"
+    _, exact = light_buffers(gl_ctx, scene, width, height, light_bounds="gs",
+                             **{**settings, "light_buffer": "rgba32f"})
+    assert got.keys() == exact.keys()
+    for slot, want in exact.items():
+        have = got[slot]
+        assert np.isfinite(have).all()
+        if fmt == "rgba32f":
+            np.testing.assert_allclose(have, want, rtol=1e-4, atol=1e-7, err_msg=slot)
+        elif fmt == "rgba16f":
+            # One ulp: 2^-10 relative (2^-24 absolute among the subnormals).
+            np.testing.assert_allclose(have, want, rtol=2.0**-10 + 1e-4, atol=2.0**-24, err_msg=slot)
+        else:
+            # UNORM8 clamps to [0, 1]; one step is 1/255.
+            assert np.abs(have - np.clip(want, 0, 1)).max() <= 1 / 255 + 1e-4, slot
+    return frame, got, exact
+
+
+def shadowed_scene():
+    scene = bounded_scene()
+    scene.add_light(rawk.PointLight(position=(0.5, 1.5, 0.2), radius=3.0, intensity=0.5, shadows=True))
+    return scene
+
+
+@pytest.mark.parametrize("light_buffer", ["rgba32f", "rgba16f", "rgba8"])
+@pytest.mark.parametrize("specular", ["luminance", "rgb"])
+def test_compute_pass_writes_the_light_buffer_of_the_boxes(cctx, specular, light_buffer):
+    """61 unshadowed lights (one around the camera: the whole screen) and one shadowed one,
+    on a glossy plane and a sphere; every specular and light-buffer mode."""
+    _, got, exact = assert_same_light(cctx, shadowed_scene(), 64, 48, specular=specular,
+                                      light_buffer=light_buffer)
+    assert exact["light"].max() > 0.1 and exact["light"][..., 3].max() > 0.01   # diffuse and specular
+    assert ("light.specular" in got) == (specular == "rgb")
+
+
+def test_compute_pass_in_rgba32f_sums_in_the_order_the_boxes_blend(cctx):
+    """Same values, same order, fp32 registers against fp32 blending: bit for bit here."""
+    _, got, exact = assert_same_light(cctx, shadowed_scene(), 64, 48, specular="rgb")
+    for slot in exact:
+        np.testing.assert_array_equal(got[slot], exact[slot])
+
+
+@pytest.mark.parametrize("size", [(1, 1), (17, 9), (33, 31), (2, 40)])
+def test_odd_sizes_and_partial_tiles(cctx, size):
+    assert_same_light(cctx, shadowed_scene(), *size, specular="rgb")
+
+
+def test_shadow_batches_past_the_pool_each_add_a_dispatch(cctx):
+    """40 shadowed lights in a 1 MiB pool of 128^2 16-bit cubes (5 a batch): every later
+    batch renders its maps and adds onto what the earlier ones wrote."""
+    scene = many_shadowed_lights(n=40)
+    scene.add_light(rawk.PointLight(position=(1.0, 1.0, 1.0), radius=4.0, intensity=0.7))   # and one unshadowed
+    keys = {"shadow.resolution": 128, "shadow.bits": 16, "shadow.cache_mb": 1.0, "specular": "rgb"}
+    frame, _, exact = assert_same_light(cctx, scene, 48, 40, **keys)
+    assert frame.stats["shadow_batches"] > 2
+    assert exact["light"].max() > 0.1
+
+
+def test_ten_thousand_lights_past_every_chunk(cctx):
+    """10,000 small lights: the tile lists take 40 rounds of 256; nothing dropped."""
+    lights = random_lights(10000, seed=10000, radius=(0.2, 0.8))
+    scene = plane_scene(TOP, albedo=(1, 1, 1), specular=0.5, power=8.0)
+    for light in lights:
+        light.intensity = light.intensity * 0.03    # the sums stay in a comfortable range
+        scene.add_light(light)
+    frame, got, _ = assert_same_light(cctx, scene, 32, 32)
+    assert frame.stats["lights"] == 10000
+    diffuse = exact_plane(TOP, 32, 32, lights, (1, 1, 1))[1]
+    assert diffuse.max() > 0.05
+    assert np.abs(got["light"][..., :3] - diffuse).max() < 1e-3 * max(1.0, diffuse.max())
+
+
+def test_lights_over_one_binding_dispatch_in_parts(cctx, monkeypatch):
+    """A storage-buffer binding smaller than the frame's lights (at most 32 here): parts that
+    start mid-record-block and add onto each other."""
+    monkeypatch.setattr(compute, "bind_lights", lambda ctx: 32)
+    assert_same_light(cctx, shadowed_scene(), 40, 24, specular="rgb")
+
+
+def test_no_light_reaching_the_screen_writes_zeros(cctx):
+    scene = plane_scene(TOP)
+    scene.add_light(rawk.PointLight(position=(0.0, 9.0, 0.0), radius=1.0))    # behind the camera
+    scene.add_light(rawk.PointLight(position=(30.0, 0.5, 0.0), radius=1.0))   # off screen
+    frame, got, _ = assert_same_light(cctx, scene, 24, 16)
+    assert not got["light"].any()
+    scene = plane_scene(TOP)
+    frame, got = light_buffers(cctx, scene, 8, 8, light_bounds="compute")
+    assert "lighting" not in frame.stats["gpu_ms"]     # no light: no pass, as with gs
+
+
+def test_the_frame_equals_the_boxes_frame(cctx):
+    """Resolve reads what the dispatch stored (the memory barrier)."""
+    scene = shadowed_scene()
+    images = []
+    for bounds in ("gs", "compute"):
+        with rawk.Renderer(40, 30, settings=rawk.Settings(light_bounds=bounds, light_buffer="rgba32f",
+                                                          specular="rgb"), ctx=cctx) as r:
+            images.append(r.render(scene).hdr)
+    assert images[0].max() > 0.1
+    np.testing.assert_allclose(images[1], images[0], rtol=1e-4, atol=1e-6)
+
+
+def test_without_gl43_compute_falls_back_to_the_boxes():
+    """A 3.3 context (Mesa's version override, in a fresh process): no error, the boxes run,
+    `rawk info` says so."""
+    script = textwrap.dedent("""
+        import sys
+        sys.path.insert(0, "tests")
+        import numpy as np, rawk
+        from rawk.context import create_headless
+        from test_compute import shadowed_scene
+        ctx = create_headless()
+        if ctx.version_code >= 430:
+            print("VERSION", ctx.version_code)
+            sys.exit(0)
+        hdr = {}
+        for bounds in ("gs", "compute"):
+            with rawk.Renderer(32, 24, settings=rawk.Settings(light_bounds=bounds), ctx=ctx, strict_gl=True) as r:
+                frame = r.render(shadowed_scene())
+                print("PATH", bounds, frame.stats["light_path"])
+                hdr[bounds] = frame.hdr
+        print("SAME", bool(np.array_equal(hdr["gs"], hdr["compute"])))
+    """)
+    env = {**os.environ, "MESA_GL_VERSION_OVERRIDE": "3.3"}
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    if out.stdout.startswith("VERSION"):
+        pytest.skip(f"the driver ignores MESA_GL_VERSION_OVERRIDE ({out.stdout.strip()})")
+    assert "PATH compute gs" in out.stdout and "PATH gs gs" in out.stdout
+    assert "SAME True" in out.stdout
+    info = subprocess.run([sys.executable, "-m", "rawk", "info"], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert info.returncode == 0, info.stderr
+    assert "compute shaders (GL 4.3): no" in info.stdout
+    assert "light_bounds=compute runs gs" in info.stdout
+
+
+def test_rawk_info_says_compute_runs(cctx):
+    info = subprocess.run([sys.executable, "-m", "rawk", "info"], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+    assert info.returncode == 0, info.stderr
+    assert "compute shaders (GL 4.3): yes" in info.stdout
+    assert "light_bounds=compute runs compute" in info.stdout
+
+
+def test_headless_context_asks_for_gl43_then_gl33(monkeypatch):
+    import moderngl
+
+    from rawk import context
+
+    asked = []
+
+    class Context33:
+        version_code = 330
+        info = {"GL_VERSION": "3.3 Mesa"}
+
+    def create(**kw):
+        asked.append(kw["require"])
+        if kw["require"] > 330:
+            raise Exception("eglCreateContext failed (0x3009)")
+        return Context33()
+    monkeypatch.setattr(moderngl, "create_standalone_context", create)
+    assert isinstance(context.create_headless(), Context33)
+    assert asked == [430, 330]
