@@ -226,6 +226,8 @@ def _info(args) -> int:
         print(f"compute shaders (GL 4.3): {'yes' if compute_available(r.ctx) else 'no'}")
         print(f"light path: {light_path(r.ctx, r.settings)} (light_bounds={r.settings.light_bounds}); "
               f"light_bounds=compute runs {light_path(r.ctx, r.settings.replace({'light_bounds': 'compute'}))}")
+        auto = light_path(r.ctx, r.settings.replace({"light_bounds": "auto"}))
+        print(f"light_bounds auto: {'not measured yet' if auto == 'auto' else auto}")
     return 0
 
 

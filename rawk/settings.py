@@ -100,8 +100,10 @@ class LightingSettings(_Group):
         "tile's lights (no per-light blending; shadowed lights keep `gs` boxes); `compute` "
         "does the same in a GL 4.3 compute shader with the lists built on the GPU (16-pixel "
         "tiles culled against their depth range, shadowed lights included), and runs `gs` "
-        "where the context has no GL 4.3.",
-        presets="gs", choices=("gs", "fullscreen", "tiled", "compute"))
+        "where the context has no GL 4.3; `auto` the one of `gs`, `tiled` and `compute` "
+        "measured fastest on this GPU (on the first frame of at least 256x256 with 4 "
+        "unshadowed lights; `gs` until then), remembered like `shadow.path`.",
+        presets="gs", choices=("gs", "fullscreen", "tiled", "compute", "auto"))
     light_tile: int = option("Tile size in pixels of `light_bounds=tiled`.", presets=16,
                              lo=4, hi=256, type=int)
     transparency: str = option(

@@ -221,3 +221,27 @@ def test_headless_context_asks_for_gl43_then_gl33(monkeypatch):
     monkeypatch.setattr(moderngl, "create_standalone_context", create)
     assert isinstance(context.create_headless(), Context33)
     assert asked == [430, 330]
+
+
+def test_auto_measures_once_on_a_large_enough_frame_and_remembers(cctx, tmp_path, monkeypatch):
+    monkeypatch.setenv("RAWK_CACHE_DIR", str(tmp_path))
+    scene = bounded_scene()
+    with rawk.Renderer(16, 16, settings=rawk.Settings(light_bounds="auto"), ctx=cctx, strict_gl=True) as r:
+        small = r.render(scene)
+        assert small.stats["light_path"] == "gs" and "light_path_ms" not in small.stats
+        assert not (tmp_path / "light_path.json").exists()        # too small to tell
+        r.resize(256, 256)
+        first = r.render(scene)
+        measured = first.stats["light_path_ms"]
+        assert set(measured) == {"gs", "tiled", "compute"}
+        assert first.stats["light_path"] == min(measured, key=measured.get)
+        again = r.render(scene)
+        assert again.stats["light_path"] == first.stats["light_path"] and "light_path_ms" not in again.stats
+    import json
+    known = json.loads((tmp_path / "light_path.json").read_text())
+    assert list(known.values()) == [first.stats["light_path"]]
+    with rawk.Renderer(256, 256, settings=rawk.Settings(light_bounds="auto"), ctx=cctx) as r:
+        later = r.render(scene)                              # a new renderer reads the cache
+        assert later.stats["light_path"] == first.stats["light_path"] and "light_path_ms" not in later.stats
+    with rawk.Renderer(256, 256, settings=rawk.Settings(light_bounds="gs"), ctx=cctx) as r:
+        np.testing.assert_allclose(later.hdr, r.render(scene).hdr, atol=2e-3)   # fp16 light buffer

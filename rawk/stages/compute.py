@@ -14,6 +14,10 @@ Where the context offers no GL 4.3 the lighting stage runs ``gs`` instead (``lig
 """
 from __future__ import annotations
 
+import json
+import os
+import time
+
 import moderngl
 
 # Per light, seven vec4 of the storage buffer (light_list.vert).
@@ -45,11 +49,92 @@ def bind_lights(ctx: moderngl.Context) -> int:
 
 def light_path(ctx: moderngl.Context, settings) -> str:
     """The light pass that runs for ``settings`` on ``ctx``: ``compute`` falls back to ``gs``
-    where the context has no GL 4.3."""
+    where the context has no GL 4.3; ``auto`` is the remembered measurement where there is
+    one (else "auto": the lighting stage measures)."""
     bounds = settings.light_bounds
     if bounds == "compute" and not compute_available(ctx):
         return "gs"
+    if bounds == "auto":
+        return _known(ctx).get(_key(ctx)) or "auto"
     return bounds
+
+
+# -- light_bounds = auto ------------------------------------------------------------------
+# The paths auto chooses from (fullscreen is only the unbounded comparison).
+AUTO_PATHS = ("gs", "tiled", "compute")
+# A frame smaller than this, or with fewer unshadowed lights, says little about the paths:
+# it is lit by gs and the measurement waits for a larger one.
+AUTO_MIN_PIXELS = 256 * 256
+AUTO_MIN_LIGHTS = 4
+AUTO_RUNS = 3       # per path; the first compiles its programs and is not counted
+
+
+def _cache_file():
+    from .shadows import _cache_file as shadow_cache   # one cache directory for both choices
+    return shadow_cache().with_name("light_path.json")
+
+
+def _key(ctx: moderngl.Context) -> str:
+    return f"{ctx.info['GL_RENDERER']} | {ctx.info['GL_VERSION']}"
+
+
+def _known(ctx: moderngl.Context) -> dict:
+    try:
+        known = json.loads(_cache_file().read_text())
+    except (OSError, ValueError):
+        return {}
+    if not isinstance(known, dict):
+        return {}
+    paths = [p for p in AUTO_PATHS if p != "compute" or compute_available(ctx)]
+    return {k: v for k, v in known.items() if v in paths}
+
+
+def calibrated_light_path(io, stage) -> str | None:
+    """The fastest light path on this GPU, measured once on the first frame of at least
+    AUTO_MIN_PIXELS pixels with AUTO_MIN_LIGHTS unshadowed lights (each path lights that
+    frame's unshadowed lights AUTO_RUNS times; wall time with the GPU drained before and
+    after, which counts the CPU work of tiled's binning and the compute pass's driver time
+    too, and which llvmpipe's time queries would not), remembered per GL_RENDERER and
+    driver version in the user's cache. None while no frame has been measured."""
+    ctx = io.ctx
+    known = _known(ctx)
+    if _key(ctx) in known:
+        return known[_key(ctx)]
+    if io.view.width * io.view.height < AUTO_MIN_PIXELS or io.gpu.light_count < AUTO_MIN_LIGHTS:
+        return None
+    candidates = [p for p in AUTO_PATHS if p != "compute" or compute_available(ctx)]
+    batches = io.shared("shadow.batches", [])
+    io.share("shadow.batches", [])        # shadow batches would render their maps once per run
+    timings = {}
+    try:
+        for path in candidates:
+            samples = []
+            for _ in range(AUTO_RUNS):
+                ctx.finish()
+                t0 = time.perf_counter()
+                stage.run_path(io, path)
+                ctx.finish()
+                samples.append(time.perf_counter() - t0)
+            timings[path] = min(samples[1:])
+    finally:
+        io.share("shadow.batches", batches)
+    best = min(timings, key=timings.get)
+    try:
+        path = _cache_file()
+        try:
+            stored = json.loads(path.read_text())
+        except (OSError, ValueError):
+            stored = {}
+        stored = stored if isinstance(stored, dict) else {}
+        stored[_key(ctx)] = best
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(stored, indent=1))
+        os.replace(tmp, path)
+    except OSError:
+        pass   # an unwritable cache only means measuring again next time
+    io.stats["light_path_ms"] = {p: round(t * 1e3, 3) for p, t in timings.items()}
+    return best
 
 
 class ComputeLights:

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import SettingsError
 from .base import Stage, Target
-from .compute import ComputeLights, light_path
+from .compute import ComputeLights, calibrated_light_path, light_path
 from .tiled import VEC4S, TiledLights, block_lights
 
 
@@ -22,6 +22,7 @@ class LightingStage(Stage):
     def __init__(self) -> None:
         self._tiled = TiledLights()
         self._compute = ComputeLights()
+        self._auto: str | None = None           # light_bounds=auto: the path measured fastest
 
     @property
     def nbytes(self) -> int:
@@ -46,11 +47,20 @@ class LightingStage(Stage):
         return settings.pipeline == "prepass" and any(l.intensity > 0 and any(l.color) for l in scene.lights)
 
     def execute(self, io) -> None:
-        s, view, ctx = io.settings, io.view, io.ctx
-        path = light_path(ctx, s)
+        if io.settings.light_bounds == "auto":
+            if self._auto is None:
+                self._auto = calibrated_light_path(io, self)   # None: this frame cannot tell
+            path = self._auto or "gs"
+        else:
+            path = light_path(io.ctx, io.settings)
         if path == "compute" and self.count_pixels:
             path = "gs"                         # light_fragments() counts the boxes' fragments
         io.stats["light_path"] = path
+        self.run_path(io, path)
+
+    def run_path(self, io, path: str) -> None:
+        """This frame's light buffer by ``path`` (gs, fullscreen, tiled or compute)."""
+        s, view, ctx = io.settings, io.view, io.ctx
         if path == "compute":
             self._tiled.release()
             self._compute.run(io)
