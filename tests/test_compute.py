@@ -245,3 +245,13 @@ def test_auto_measures_once_on_a_large_enough_frame_and_remembers(cctx, tmp_path
         assert later.stats["light_path"] == first.stats["light_path"] and "light_path_ms" not in later.stats
     with rawk.Renderer(256, 256, settings=rawk.Settings(light_bounds="gs"), ctx=cctx) as r:
         np.testing.assert_allclose(later.hdr, r.render(scene).hdr, atol=2e-3)   # fp16 light buffer
+
+
+def test_package_data_ships_the_compute_shaders():
+    import fnmatch
+    import tomllib
+    patterns = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["package-data"]["rawk.glsl"]
+    shaders = [p.relative_to(ROOT / "glsl").as_posix() for p in (ROOT / "glsl").rglob("*.comp")]
+    assert shaders
+    for name in shaders:
+        assert any(fnmatch.fnmatch(name, pat) and name.count("/") == pat.count("/") for pat in patterns), name

@@ -7,7 +7,8 @@
 //   1. the tile's depth range: min/max of its pixels' linear depth, in shared memory;
 //   2. per chunk of CHUNK lights, every invocation tests some of the chunk's ellipsoids
 //      against the tile's frustum (four side planes through the eye, the depth range) and
-//      sets their bits in a shared mask: a list in light order that cannot overflow;
+//      sets their bits in a shared mask, which is compacted into a shared list of the
+//      lights' data in light order (a chunk's list holds all of it: it cannot overflow);
 //   3. each pixel sums the chunk's listed lights in fp32 registers with light.frag's model,
 //   and the sums are stored once (imageStore): the light buffer light.frag's blending builds,
 //   RGB = sum Att N.L C,  A = sum lum(Att N.L (N.H)^n C)   (with SPECULAR_RGB also the RGB sum)

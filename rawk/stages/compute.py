@@ -162,7 +162,7 @@ class ComputeLights:
         self.buffer = ctx.buffer(reserve=max(size, 2 * old))
 
     def run(self, io) -> None:
-        s, view, ctx, gpu = io.settings, io.view, io.ctx, io.gpu
+        view, ctx, gpu = io.view, io.ctx, io.gpu
         batches = io.shared("shadow.batches", [])
         self._reserve(ctx, gpu.light_count + sum(b.count for b in batches))
         # The records: unshadowed lights first, then each shadow batch, as gs draws them.
