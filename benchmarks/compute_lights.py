@@ -5,6 +5,7 @@ and the GL 4.3 compute pass (`compute`), for the same N lights covering the whol
     python benchmarks/compute_lights.py [--sizes 1920x1080 640x480] [--lights 4 64 256 1024]
                                         [--scenarios same local] [--bounds gs tiled compute]
                                         [--frames 10] [--warmup 3] [--gpu N] [--json FILE]
+                                        [--compute-tiles 16 8 32]
 
 The scene is peer.py's (a ground plane and 64 objects, 41,346 triangles; N point lights of
 radius 40 m for `same`, 2 m for `local`), balanced preset with AA, bloom and skin off.
@@ -13,6 +14,8 @@ Per configuration: the median over the frames of the lighting stage's GPU time
 wall time: ``ctx.finish()`` before and after the stage (llvmpipe's time queries do not cover
 compute dispatches reliably; the wall time is the number to read there). Prints one JSON
 line per configuration, then a Markdown table with the renderer, driver, date and commit.
+``--compute-tiles`` also times the compute pass with other work-group sides (`compute@8`);
+`compute` is the shipped one (rawk.stages.compute.TILE), the one the ratios compare.
 """
 from __future__ import annotations
 
@@ -30,7 +33,10 @@ import peer      # noqa: E402 - the shared scene
 import timing    # noqa: E402
 
 import rawk      # noqa: E402
+from rawk.stages import compute   # noqa: E402
 from rawk.stages.compute import compute_available, light_path   # noqa: E402
+
+SHIPPED_TILE = compute.TILE
 
 
 def size_arg(text: str) -> tuple[int, int]:
@@ -67,12 +73,18 @@ def stage_wall_ms(r: rawk.Renderer, scene: rawk.Scene, frames: int) -> float:
     return statistics.median(walls)
 
 
-def measure(args, scene, size, bounds: str) -> dict:
-    with rawk.Renderer(*size, settings=settings(bounds), gpu=args.gpu) as r:
-        t = timing.frames(r, scene, args.frames, warmup=args.warmup)
-        wall = stage_wall_ms(r, scene, args.frames)
-        return {"gpu_ms": round(t.gpu_ms.get("lighting", 0.0), 3), "wall_ms": round(wall, 3),
-                "frame_gpu_ms": round(t.gpu_total_ms, 3), "path": light_path(r.ctx, r.settings)}
+def measure(args, scene, size, label: str) -> dict:
+    bounds, _, tile = label.partition("@")
+    compute.TILE = int(tile) if tile else SHIPPED_TILE    # read at each dispatch
+    try:
+        with rawk.Renderer(*size, settings=settings(bounds), gpu=args.gpu) as r:
+            t = timing.frames(r, scene, args.frames, warmup=args.warmup)
+            wall = stage_wall_ms(r, scene, args.frames)
+            return {"gpu_ms": round(t.gpu_ms.get("lighting", 0.0), 3), "wall_ms": round(wall, 3),
+                    "frame_gpu_ms": round(t.gpu_total_ms, 3), "path": light_path(r.ctx, r.settings),
+                    "tile": compute.TILE if bounds == "compute" else None}
+    finally:
+        compute.TILE = SHIPPED_TILE
 
 
 def fmt(x: float | None) -> str:
@@ -89,7 +101,7 @@ def table(records: list[dict], bounds: list[str]) -> str:
     head = ["size", "scenario", "lights"]
     for key in ("gpu_ms", "wall_ms"):
         head += [f"{b} {key.replace('_ms', '')} ms" for b in bounds]
-    extra = [b for b in bounds if b != "compute"] if "compute" in bounds else []
+    extra = [b for b in bounds if b != "compute"] if "compute" in bounds else []   # against the shipped tile
     head += [f"{b}/compute wall" for b in extra] + [f"{b}/compute gpu" for b in extra]
     rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     keyed: dict[tuple, dict] = {}
@@ -118,7 +130,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--gpu", type=int)
     ap.add_argument("--json", help="also write the JSON lines to this file")
+    ap.add_argument("--compute-tiles", type=int, nargs="+", default=[SHIPPED_TILE],
+                    help="work-group sides of the compute pass to time (3..32: at most 1,024 invocations)")
     args = ap.parse_args(argv)
+    if "compute" in args.bounds:
+        at = args.bounds.index("compute") + 1
+        extra = [f"compute@{t}" for t in args.compute_tiles if t != SHIPPED_TILE]
+        args.bounds = args.bounds[:at] + extra + args.bounds[at:]
     commit = timing.commit()
     geo = peer.build_geometry()
     items, palette = peer.layout(args.seed)

@@ -216,6 +216,8 @@ class ComputeLights:
     def _dispatch(self, io, base: int, first: int, count: int, accumulate: bool, shadows: bool) -> None:
         s, view, ctx = io.settings, io.view, io.ctx
         rgb = s.specular == "rgb"
+        # The shader clears a chunk's mask with one word an invocation.
+        assert CHUNK % 32 == 0 and CHUNK // 32 <= TILE * TILE <= 1024, (TILE, CHUNK)
         cs = io.programs.compute("lighting/light.comp", defines={
             "TILE": TILE, "CHUNK": CHUNK, "SPECULAR_RGB": rgb, "SHADOWS": shadows,
             "ACCUMULATE": accumulate, "IMAGE_FORMAT": s.light_buffer})
