@@ -255,3 +255,19 @@ def test_package_data_ships_the_compute_shaders():
     assert shaders
     for name in shaders:
         assert any(fnmatch.fnmatch(name, pat) and name.count("/") == pat.count("/") for pat in patterns), name
+
+
+def test_auto_goes_on_without_tiled_where_its_masks_do_not_fit(cctx, tmp_path, monkeypatch):
+    from rawk.stages.tiled import TiledLights
+    monkeypatch.setenv("RAWK_CACHE_DIR", str(tmp_path))
+
+    def too_many(*args, **kwargs):
+        raise rawk.ContextError("light_bounds=tiled: past this GPU's limit")
+    monkeypatch.setattr(TiledLights, "upload", too_many)
+    scene = bounded_scene()
+    with rawk.Renderer(256, 256, settings=rawk.Settings(light_bounds="auto"), ctx=cctx, strict_gl=True) as r:
+        frame = r.render(scene)
+    assert set(frame.stats["light_path_ms"]) == {"gs", "compute"}
+    assert frame.stats["light_path"] in ("gs", "compute")
+    with rawk.Renderer(256, 256, settings=rawk.Settings(light_bounds="gs"), ctx=cctx) as r:
+        np.testing.assert_allclose(frame.hdr, r.render(scene).hdr, atol=2e-3)

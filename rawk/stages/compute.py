@@ -20,6 +20,8 @@ import time
 
 import moderngl
 
+from ..errors import ContextError
+
 # Per light, seven vec4 of the storage buffer (light_list.vert).
 LIGHT_VEC4S = 7
 RECORD_BYTES = 16 * LIGHT_VEC4S
@@ -109,12 +111,15 @@ def calibrated_light_path(io, stage) -> str | None:
     try:
         for path in candidates:
             samples = []
-            for _ in range(AUTO_RUNS):
-                ctx.finish()
-                t0 = time.perf_counter()
-                stage.run_path(io, path)
-                ctx.finish()
-                samples.append(time.perf_counter() - t0)
+            try:
+                for _ in range(AUTO_RUNS):
+                    ctx.finish()
+                    t0 = time.perf_counter()
+                    stage.run_path(io, path)
+                    ctx.finish()
+                    samples.append(time.perf_counter() - t0)
+            except ContextError:     # tiled's mask texture past the GPU's limit: not a candidate
+                continue
             timings[path] = min(samples[1:])
     finally:
         io.share("shadow.batches", batches)

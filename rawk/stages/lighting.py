@@ -71,30 +71,32 @@ class LightingStage(Stage):
         fbo.use()
         depth_mask = fbo.depth_mask
         fbo.depth_mask = False
-        if io.gpu.light_count and path == "tiled":
-            self._tiled_pass(io)                # writes every pixel: no clear
-        else:
-            self._tiled.release()
-            fbo.clear(0.0, 0.0, 0.0, 0.0)
-            if io.gpu.light_count:
-                prog = self._program(io, shadows=False)
-                self._begin(io, prog, fbo)
-                io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
-        batches = io.shared("shadow.batches", [])
-        if batches:
-            prog = self._program(io, shadows=True)
-            pool = io.shared("shadow.pool")
-            for batch in batches:
-                if batch.prepare is not None:   # renders this batch's maps: state is theirs
-                    batch.prepare()
-                self._begin(io, prog, fbo)
-                pool.texture.use(2)             # units 0 and 1 are the G-buffer's
-                io.uniforms(prog, s_shadow=2, u_shadow_res=float(pool.resolution),
-                            u_esm_k=s.shadow.esm_k, u_bias=s.shadow.bias,
-                            u_view_to_world=view.view[:3, :3].T)
-                batch.vao(prog).render(moderngl.POINTS, vertices=batch.count)
-        fbo.depth_mask = depth_mask
-        ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
+        try:   # also when tiled's masks do not fit (light_bounds=auto goes on without it)
+            if io.gpu.light_count and path == "tiled":
+                self._tiled_pass(io)                # writes every pixel: no clear
+            else:
+                self._tiled.release()
+                fbo.clear(0.0, 0.0, 0.0, 0.0)
+                if io.gpu.light_count:
+                    prog = self._program(io, shadows=False)
+                    self._begin(io, prog, fbo)
+                    io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
+            batches = io.shared("shadow.batches", [])
+            if batches:
+                prog = self._program(io, shadows=True)
+                pool = io.shared("shadow.pool")
+                for batch in batches:
+                    if batch.prepare is not None:   # renders this batch's maps: state is theirs
+                        batch.prepare()
+                    self._begin(io, prog, fbo)
+                    pool.texture.use(2)             # units 0 and 1 are the G-buffer's
+                    io.uniforms(prog, s_shadow=2, u_shadow_res=float(pool.resolution),
+                                u_esm_k=s.shadow.esm_k, u_bias=s.shadow.bias,
+                                u_view_to_world=view.view[:3, :3].T)
+                    batch.vao(prog).render(moderngl.POINTS, vertices=batch.count)
+        finally:
+            fbo.depth_mask = depth_mask
+            ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
 
     def _tiled_pass(self, io) -> None:
         s, view, ctx = io.settings, io.view, io.ctx
