@@ -92,10 +92,13 @@ def test_compute_pass_writes_the_light_buffer_of_the_boxes(cctx, specular, light
 
 
 def test_compute_pass_in_rgba32f_sums_in_the_order_the_boxes_blend(cctx):
-    """Same values, same order, fp32 registers against fp32 blending: bit for bit here."""
+    """Same per-light values, same order, fp32 registers against fp32 blending: a few fp32
+    roundings apart where the compiler contracts differently (bit for bit on llvmpipe)."""
     _, got, exact = assert_same_light(cctx, shadowed_scene(), 64, 48, specular="rgb")
     for slot in exact:
-        np.testing.assert_array_equal(got[slot], exact[slot])
+        np.testing.assert_allclose(got[slot], exact[slot], rtol=32 * 2.0**-24, atol=1e-9)
+        if "llvmpipe" in cctx.info["GL_RENDERER"]:
+            np.testing.assert_array_equal(got[slot], exact[slot])
 
 
 @pytest.mark.parametrize("size", [(1, 1), (17, 9), (33, 31), (2, 40)])
