@@ -274,3 +274,13 @@ def test_auto_goes_on_without_tiled_where_its_masks_do_not_fit(cctx, tmp_path, m
     assert frame.stats["light_path"] in ("gs", "compute")
     with rawk.Renderer(256, 256, settings=rawk.Settings(light_bounds="gs"), ctx=cctx) as r:
         np.testing.assert_allclose(frame.hdr, r.render(scene).hdr, atol=2e-3)
+
+
+def test_a_compute_shader_that_fails_names_its_file_and_line(cctx, monkeypatch):
+    from rawk import shaders
+    source = "layout(local_size_x = 1) in;\nvoid main() {\n    undeclared = 1;\n}\n"
+    real = shaders.read
+    monkeypatch.setattr(shaders, "read", lambda name: source if name == "lighting/broken.comp" else real(name))
+    with pytest.raises(rawk.ContextError, match=r"(?s)compute shader \(lighting/broken.comp\).*glsl/lighting/broken.comp:3"):
+        shaders.ProgramCache(cctx).compute("lighting/broken.comp")
+    assert cctx.error in ("GL_NO_ERROR", "GL_INVALID_OPERATION", "GL_INVALID_VALUE")
