@@ -284,3 +284,43 @@ def test_a_compute_shader_that_fails_names_its_file_and_line(cctx, monkeypatch):
     with pytest.raises(rawk.ContextError, match=r"(?s)compute shader \(lighting/broken.comp\).*glsl/lighting/broken.comp:3"):
         shaders.ProgramCache(cctx).compute("lighting/broken.comp")
     assert cctx.error in ("GL_NO_ERROR", "GL_INVALID_OPERATION", "GL_INVALID_VALUE")
+
+
+def extreme_scenes():
+    """test_extremes.py's corner cases of the box path, for the tiles' culling."""
+    from conftest import pixel_rays, plane_hits
+    from test_extremes import TOP as TOP_E
+    from test_extremes import plane
+    from rawk.meshes import primitive
+    from rawk.scene import transform_matrix
+    scenes = {}
+    scene = plane()        # a receiver exactly at a light centre
+    rays = pixel_rays(TOP_E["position"], TOP_E["target"], TOP_E["up"], TOP_E["fov_y"], 33, 33)
+    p, _ = plane_hits(TOP_E["position"], rays)
+    scene.add_light(rawk.PointLight(position=tuple(p[16, 16]), radius=1.0))
+    scenes["light_centre_on_a_receiver"] = (scene, 33, 33)
+    scene = plane(camera=dict(position=(0.0, 1.0, 3.0), target=(0.0, 0.0, 0.0), up=(0, 1, 0), fov_y=60.0))
+    scene.add_mesh(primitive("box", extents=[1, 1, 1]), material=rawk.Material(albedo=(0.8, 0.3, 0.3)),
+                   transform=transform_matrix((0, 0.5, 0)))
+    scene.add_light(rawk.PointLight(position=(0, 0.5, 0), radius=2.0, intensity=3.0))     # in the box
+    scene.add_light(rawk.PointLight(position=(0, 1.0, 3.0), radius=5.0, intensity=0.5))   # around the eye
+    scenes["light_in_a_mesh_eye_in_a_light"] = (scene, 48, 36)
+    # A 0.5 degree field of view, near 0.01, a wall 100 m away, the light's far side 5 cm
+    # behind it: nearly parallel tile planes and a depth range at the edge of the light.
+    scene = rawk.Scene(camera=rawk.Camera(position=(0.0, 0.0, 0.0), target=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0),
+                                          fov_y=0.5, near=0.01, far=1000.0))
+    scene.add_mesh(primitive("plane", size=[20, 20]), material=rawk.Material(albedo=(1, 1, 1)),
+                   transform=transform_matrix((0.0, 0.0, -100.0), rotation=(90, 0, 0)))
+    scene.add_light(rawk.PointLight(position=(0.0, 0.0, -99.05), radius=1.0, intensity=50.0))
+    scenes["far_wall_narrow_fov"] = (scene, 32, 32)
+    scene = plane(specular=0.3, power=32)
+    scene.add_light(rawk.PointLight(position=(0.2, 1.0, 0.0), radius=3.0, intensity=1e4))
+    scenes["hdr"] = (scene, 32, 32)
+    return scenes
+
+
+@pytest.mark.parametrize("name", list(extreme_scenes()))
+def test_corner_cases_of_the_boxes(cctx, name):
+    scene, w, h = extreme_scenes()[name]
+    _, _, exact = assert_same_light(cctx, scene, w, h, specular="rgb")
+    assert exact["light"].max() > 0.01
