@@ -5,9 +5,9 @@ Every light of the frame, unshadowed and shadowed, is first turned into a view-s
 (``glsl/lighting/light_list.vert``, captured by transform feedback into one storage buffer:
 the same per-light values the box path's vertex shader computes). Then one compute dispatch
 (``glsl/lighting/light.comp``) writes the light buffer: each 16x16 work group reduces its
-tile's depth range, tests chunks of lights' ellipsoids against the tile's frustum into a
-shared bit mask and shades each pixel once, summing its lights in fp32 registers in light
-order. Shadow batches after the first (more visible shadowed lights than the cube-map pool
+tile's depth range, tests chunks of lights' ellipsoids against the tile's frustum (a shared
+bit mask, compacted into a shared list of the lights' data) and shades each pixel once,
+summing its lights in fp32 registers in light order. Shadow batches after the first (more visible shadowed lights than the cube-map pool
 holds) each render their maps and add one more dispatch onto the buffer.
 
 Where the context offers no GL 4.3 the lighting stage runs ``gs`` instead (``light_path``).
@@ -29,8 +29,10 @@ LIGHT_VARYINGS = tuple(f"t_light{i}" for i in range(LIGHT_VEC4S))
 # Work-group side in pixels: 256 invocations, within GL 4.3's guaranteed 1,024 and a
 # common choice of tiled shading (Andersson 2011); a tile's depth range stays tight.
 TILE = 16
-# Lights tested per round of a work group: 4 per invocation, a 128-byte shared mask. Any
-# number of lights is a sequence of rounds, so the per-tile list never overflows.
+# Lights tested per round of a work group: one per invocation of a 16x16 tile; the round's
+# list of the lights that reach the tile is 16 KiB of shared memory (64 bytes a light, half
+# of GL 4.3's guaranteed 32 KiB). Any number of lights is a sequence of rounds, so the list
+# never overflows.
 CHUNK = 256
 # Storage-buffer ranges start at multiples of 16 records (1,792 bytes = 7 x 256), which
 # meets any GL_SHADER_STORAGE_BUFFER_OFFSET_ALIGNMENT (at most 256 by the spec).
