@@ -195,8 +195,9 @@ def test_orthographic_keeps_parallel_lines_parallel(render):
     assert np.ptp(persp) > 5
 
 
-PASSES = [{}, {"light_bounds": "tiled"}, {"light_bounds": "fullscreen"},
-          {"pipeline": "forward"}, {"shadow.path": "gs", "shadow.resolution": 256}]
+PASSES = [{}, {"light_bounds": "tiled"}, {"light_bounds": "fullscreen"}, {"light_bounds": "compute"},
+          {"pipeline": "forward"}, {"shadow.path": "gs", "shadow.resolution": 256},
+          {"light_bounds": "compute", "shadow.path": "gs", "shadow.resolution": 256}]
 
 
 @pytest.mark.parametrize("passes", PASSES, ids=lambda p: ",".join(f"{k}={v}" for k, v in p.items()) or "default")

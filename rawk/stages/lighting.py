@@ -1,5 +1,7 @@
 """Light pass: all lights in one draw, each a point the geometry shader turns into its
-ellipsoid's screen box, summed additively into the light buffer (Engel's light pre-pass)."""
+ellipsoid's screen box, summed additively into the light buffer (Engel's light pre-pass);
+or one tiled pass (``tiled``, lists binned on the CPU; ``compute``, lists built on the GPU
+by a GL 4.3 compute shader, see compute.py)."""
 from __future__ import annotations
 
 import moderngl
@@ -7,26 +9,32 @@ import numpy as np
 
 from ..errors import SettingsError
 from .base import Stage, Target
+from .compute import ComputeLights, calibrated_light_path, light_path
 from .tiled import VEC4S, TiledLights, block_lights
 
 
 class LightingStage(Stage):
     """Unshadowed lights in one draw (or one tiled pass); shadowed lights in one draw per
-    shadow batch."""
+    shadow batch. With ``compute`` every light in one dispatch (one more per later shadow
+    batch)."""
     name = "lighting"
 
     def __init__(self) -> None:
         self._tiled = TiledLights()
+        self._compute = ComputeLights()
+        self._auto: str | None = None           # light_bounds=auto: the path measured fastest
 
     @property
     def nbytes(self) -> int:
-        return self._tiled.nbytes
+        return self._tiled.nbytes + self._compute.nbytes
 
     def release(self) -> None:
         self._tiled.release()
+        self._compute.release()
 
     def reads(self, settings):
-        # "zbuffer" is the depth attachment (tested, not written; see light.geom).
+        # "zbuffer" is the depth attachment (tested, not written; see light.geom). The
+        # compute pass reads only the first two, but falls back to the boxes without GL 4.3.
         return ("gbuffer.normal", "depth", "zbuffer")
 
     def writes(self, settings):
@@ -39,36 +47,56 @@ class LightingStage(Stage):
         return settings.pipeline == "prepass" and any(l.intensity > 0 and any(l.color) for l in scene.lights)
 
     def execute(self, io) -> None:
+        if io.settings.light_bounds == "auto":
+            if self._auto is None:
+                self._auto = calibrated_light_path(io, self)   # None: this frame cannot tell
+            path = self._auto or "gs"
+        else:
+            path = light_path(io.ctx, io.settings)
+        if path == "compute" and self.count_pixels:
+            path = "gs"                         # light_fragments() counts the boxes' fragments
+        io.stats["light_path"] = path
+        self.run_path(io, path)
+
+    def run_path(self, io, path: str) -> None:
+        """This frame's light buffer by ``path`` (gs, fullscreen, tiled or compute)."""
         s, view, ctx = io.settings, io.view, io.ctx
+        if path == "compute":
+            self._tiled.release()
+            self._compute.run(io)
+            return
+        self._compute.release()
         rgb = s.specular == "rgb"
         fbo = io.framebuffer(["light", "light.specular"] if rgb else ["light"], "zbuffer")
         fbo.use()
         depth_mask = fbo.depth_mask
         fbo.depth_mask = False
-        if io.gpu.light_count and s.light_bounds == "tiled":
-            self._tiled_pass(io)                # writes every pixel: no clear
-        else:
-            self._tiled.release()
-            fbo.clear(0.0, 0.0, 0.0, 0.0)
-            if io.gpu.light_count:
-                prog = self._program(io, shadows=False)
-                self._begin(io, prog, fbo)
-                io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
-        batches = io.shared("shadow.batches", [])
-        if batches:
-            prog = self._program(io, shadows=True)
-            pool = io.shared("shadow.pool")
-            for batch in batches:
-                if batch.prepare is not None:   # renders this batch's maps: state is theirs
-                    batch.prepare()
-                self._begin(io, prog, fbo)
-                pool.texture.use(2)             # units 0 and 1 are the G-buffer's
-                io.uniforms(prog, s_shadow=2, u_shadow_res=float(pool.resolution),
-                            u_esm_k=s.shadow.esm_k, u_bias=s.shadow.bias,
-                            u_view_to_world=view.view[:3, :3].T)
-                batch.vao(prog).render(moderngl.POINTS, vertices=batch.count)
-        fbo.depth_mask = depth_mask
-        ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
+        try:   # also when tiled's masks do not fit (light_bounds=auto goes on without it)
+            if io.gpu.light_count and path == "tiled":
+                self._tiled_pass(io)                # writes every pixel: no clear
+            else:
+                self._tiled.release()
+                fbo.clear(0.0, 0.0, 0.0, 0.0)
+                if io.gpu.light_count:
+                    prog = self._program(io, shadows=False)
+                    self._begin(io, prog, fbo)
+                    io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
+            batches = io.shared("shadow.batches", [])
+            if batches:
+                prog = self._program(io, shadows=True)
+                pool = io.shared("shadow.pool")
+                for batch in batches:
+                    if batch.prepare is not None:   # renders this batch's maps: state is theirs
+                        batch.prepare()
+                    self._begin(io, prog, fbo)
+                    pool.texture.use(2)             # units 0 and 1 are the G-buffer's
+                    io.uniforms(prog, s_shadow=2, u_shadow_res=float(pool.resolution),
+                                u_esm_k=s.shadow.esm_k, u_bias=s.shadow.bias,
+                                u_view_to_world=view.view[:3, :3].T)
+                    batch.vao(prog).render(moderngl.POINTS, vertices=batch.count)
+        finally:
+            fbo.depth_mask = depth_mask
+            ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
 
     def _tiled_pass(self, io) -> None:
         s, view, ctx = io.settings, io.view, io.ctx
