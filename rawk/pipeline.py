@@ -15,7 +15,7 @@ from .gpu_scene import GpuScene
 from .scene import Camera, Scene
 from .settings import Settings
 from .shaders import ProgramCache
-from .stages.base import FORMATS, FRONT_FACE, OVER, Stage, Target
+from .stages.base import FORMATS, FRONT_FACE, INTERNAL_FORMATS, OVER, Stage, Target
 
 
 BACK = "#back"   # suffix of the second texture of a slot that a stage updates in place
@@ -214,6 +214,7 @@ class Pipeline:
         self._fbos: dict[tuple, moderngl.Framebuffer] = {}
         self._fs_vaos: dict[int, moderngl.VertexArray] = {}
         self._depth_out: moderngl.Texture | None = None   # readback_depth's target
+        self._decoded: dict[str, moderngl.Texture] = {}   # readback_gbuffer's, by slot
         self.written: set[str] = set()
         self.in_place: set[str] = set()
         self.running: frozenset[str] = frozenset()   # slots the executing stage writes
@@ -260,7 +261,8 @@ class Pipeline:
                     if target.format == "depth24s8":
                         self._add_stencil(tex)
                 else:
-                    tex = self.ctx.texture((w, h), comps, dtype=dtype)
+                    tex = self.ctx.texture((w, h), comps, dtype=dtype,
+                                           internal_format=INTERNAL_FORMATS.get(target.format))
             except moderngl.Error as e:
                 raise ContextError(f"could not allocate the {w}x{h} {target.format} target "
                                    f"{slot!r} ({e})") from None
@@ -329,6 +331,36 @@ class Pipeline:
         bound.use()
         return tex
 
+    def readback_gbuffer(self, slot: str, defines: Mapping[str, object]) -> moderngl.Texture:
+        """This frame's ``gbuffer.normal`` (unit view normals) or ``gbuffer.albedo`` (linear
+        albedo) decoded to RGBA32F by glsl/include/gbuffer.glsl (``defines``: its layout's),
+        0 where nothing was hit: one full-screen pass into a target of its own, for layouts
+        whose targets hold codes rather than the values (``gbuffer=compact``)."""
+        src, tex = self.textures[slot], self._decoded.get(slot)
+        if tex is None or tex.size != src.size:
+            self._release_decoded(slot)
+            tex = self._decoded[slot] = self.ctx.texture(src.size, 4, dtype="f4")
+        bound = self.ctx.fbo
+        prog = self.programs.get("fullscreen.vert", "readback/gbuffer.frag",
+                                 defines={**defines, "NORMAL": slot == "gbuffer.normal"})
+        members = _members(prog)
+        samplers = {"s_depth": "depth", "s_normal": "gbuffer.normal", "s_albedo": "gbuffer.albedo",
+                    "s_specular": "gbuffer.specular"}
+        for unit, (uniform, name) in enumerate(samplers.items()):
+            self.textures[name].use(unit)
+            if uniform in members:
+                members[uniform].value = unit
+        self.framebuffer((tex,), None).use()
+        self.fullscreen_vao(prog).render(moderngl.TRIANGLES, vertices=3)
+        bound.use()
+        return tex
+
+    def _release_decoded(self, slot: str) -> None:
+        tex = self._decoded.pop(slot, None)
+        if tex is not None:
+            self._drop_framebuffers(tex)
+            tex.release()
+
     def _release_depth_out(self) -> None:
         if self._depth_out is not None:
             self._drop_framebuffers(self._depth_out)
@@ -351,6 +383,7 @@ class Pipeline:
         held = self.target_bytes + self.gpu_scene.nbytes + sum(s.nbytes for s in self.stages)
         if self._depth_out is not None:
             held += 4 * self._depth_out.width * self._depth_out.height
+        held += sum(16 * t.width * t.height for t in self._decoded.values())
         return held
 
     def run(self, scene: Scene, settings: Settings, view: View,
@@ -453,6 +486,8 @@ class Pipeline:
             vao.release()
         self._fs_vaos.clear()
         self._release_depth_out()
+        for slot in list(self._decoded):
+            self._release_decoded(slot)
         for stage in self.stages:
             stage.release()
         self.gpu_scene.release()

@@ -16,6 +16,7 @@ from .scene import Camera, Scene, last_stamp
 from .settings import Settings
 from .stages import default_stages
 from .stages.base import FLIP_Y
+from .stages.geometry import gbuffer_defines
 
 
 @dataclass
@@ -132,9 +133,20 @@ class _Layout:
         return raw.astype(np.float32) if raw.dtype == np.float16 else raw
 
 
-def _source(pipeline: Pipeline, name: str) -> moderngl.Texture:
-    """The texture an output reads from: depth through the pass that marks misses inf."""
-    return pipeline.readback_depth() if name == "depth" else pipeline.textures[name]
+# Targets read back through glsl/include/gbuffer.glsl's decoding where the layout stores
+# codes (gbuffer=compact); the full layout's fp16 values are read as they are.
+_DECODED = ("gbuffer.normal", "gbuffer.albedo")
+
+
+def _source(pipeline: Pipeline, name: str, settings: Settings | None = None) -> moderngl.Texture:
+    """The texture an output reads from: depth through the pass that marks misses inf, the
+    compact G-buffer's normal and albedo through the pass that decodes them (``settings``:
+    the frame's; None reads the full layout's targets)."""
+    if name == "depth":
+        return pipeline.readback_depth()
+    if name in _DECODED and settings is not None and settings.get("gbuffer") != "full":
+        return pipeline.readback_gbuffer(name, gbuffer_defines(settings))
+    return pipeline.textures[name]
 
 
 def _read(pipeline: Pipeline, tex: moderngl.Texture, channels: int) -> np.ndarray:
@@ -293,7 +305,8 @@ class Renderer:
         context = self._context(scene, camera, wanted)
         reads = _reads(wanted)
         stats = self._draw(scene, camera, list(reads))
-        arrays = {slot: _read(self.pipeline, _source(self.pipeline, slot), channels)
+        settings = self.effective_settings(scene)
+        arrays = {slot: _read(self.pipeline, _source(self.pipeline, slot, settings), channels)
                   for slot, channels in reads.items()}
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
@@ -311,8 +324,9 @@ class Renderer:
         slots = _reads(wanted)
         stats = self._draw(scene, camera, list(slots))
         reads = []
+        settings = self.effective_settings(scene)
         for name, channels in slots.items():
-            tex = _source(self.pipeline, name)
+            tex = _source(self.pipeline, name, settings)
             layout = _Layout.of(tex, channels)
             buf = next((b for b in self._spare if b.size == layout.nbytes), None)
             if buf is None:

@@ -92,6 +92,14 @@ class LightingSettings(_Group):
         "the baseline it is measured against: each object shaded in one pass looping over "
         "every light whose volume touches it (exact RGB specular; no screen-space skin).",
         presets="prepass", choices=("prepass", "forward"))
+    gbuffer: str = option(
+        "G-buffer layout (`pipeline=prepass`): `full` stores the view normal, specular power, "
+        "albedo and specular colour in fp16 (28 bytes of colour a pixel with the linear depth); "
+        "`compact` stores the normal octahedrally in RG16, albedo and specular colour in sRGB8 "
+        "(clamped to [0, 1]) and the specular power in 8 bits (log2(1 + power), clamped to "
+        "4095): 16 bytes, for GPUs where the G-buffer pass is bound by its writes "
+        "(docs/NUMERICS.md gives each encoding's error).",
+        presets="full", choices=("full", "compact"))
     light_bounds: str = option(
         "How a light is rasterised: `gs` is the screen box of its ellipsoid built in a geometry "
         "shader (full screen when the camera is inside); `fullscreen` shades every pixel for "

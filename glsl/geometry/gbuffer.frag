@@ -1,11 +1,14 @@
 // ---------------------------------------------------------------------------------------
 // Light pre-pass G-buffer (Engel 2008): normal + specular power, linear depth, and the
 // material colours the resolve pass needs (albedo for ambient + diffuse, specular colour),
-// and the material id (geometry.py MATERIAL_ID) for passes that select pixels by material.
+// and the material id (geometry.py MATERIAL_ID) for passes that select pixels by material,
+// in the layout of include/gbuffer.glsl (setting `gbuffer`).
 // ---------------------------------------------------------------------------------------
-uniform float u_material;     // material id, exact in the fp16 target
+#include "gbuffer.glsl"
+
+uniform float u_material;     // material id, exact in either layout
 uniform float u_orthographic; // 1: orthographic camera (gl_FragCoord.w is 1)
-uniform sampler2D s_albedo;   // sRGB8_ALPHA8: the hardware decodes to linear
+uniform sampler2D s_texture;  // the material's sRGB8_ALPHA8 texture: the hardware decodes to linear
 
 in vec3 v_position;
 in vec3 v_normal;
@@ -19,9 +22,9 @@ flat in vec3 v_albedo;
 flat in vec4 v_specular;      // rgb specular colour, a power
 flat in int v_mirrored;
 
-layout(location = 0) out vec4 o_normal;    // xyz view-space normal, w specular power
-layout(location = 1) out vec4 o_albedo;    // rgb linear albedo, a material id
-layout(location = 2) out vec4 o_specular;  // rgb specular colour
+layout(location = 0) out vec4 o_normal;    // gbuffer.normal, ...albedo, ...specular:
+layout(location = 1) out vec4 o_albedo;    // as gbuffer_encode() packs them
+layout(location = 2) out vec4 o_specular;
 layout(location = 3) out float o_depth;    // linear view depth (> 0; 0 = nothing hit)
 #if IDS
 flat in int v_instance;
@@ -35,16 +38,14 @@ void main() {
     n = len > 1e-12 ? n / len : normalize(cross(dFdx(v_position), dFdy(v_position)));
     // Two-sided: imported models are not reliably closed, so a back face shows its back.
     if (gl_FrontFacing == (v_mirrored != 0)) n = -n;
-    o_normal = vec4(n, v_specular.a);
     vec3 albedo = v_albedo;
 #if TEXTURED
-    albedo *= texture(s_albedo, v_uv).rgb;
+    albedo *= texture(s_texture, v_uv).rgb;
 #endif
 #if VERTEX_COLOR
     albedo *= v_color;
 #endif
-    o_albedo = vec4(albedo, u_material);
-    o_specular = vec4(v_specular.rgb, 1.0);
+    gbuffer_encode(n, v_specular.a, albedo, u_material, v_specular.rgb, o_normal, o_albedo, o_specular);
 #if IDS
     o_instance = v_instance;
 #endif

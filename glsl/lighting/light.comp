@@ -26,6 +26,7 @@
 #endif
 #include "lighting.glsl"
 #include "view.glsl"
+#include "gbuffer.glsl"
 #if SHADOWS
 #include "shadow.glsl"
 uniform mat3 u_view_to_world;   // rotation part of the inverse view matrix
@@ -42,7 +43,6 @@ layout(std430, binding = 0) readonly buffer Lights {
 uniform int u_first;          // this dispatch shades lights [u_first, u_first + u_count)
 uniform int u_count;
 
-uniform sampler2D s_normal;   // xyz normal, w specular power
 uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
 uniform ivec2 u_size;         // viewport, pixels
 uniform vec2 u_viewport;      // the same, as floats
@@ -136,10 +136,10 @@ void main() {
         vec2 k1 = (hi / u_viewport * 2.0 - 1.0) * u_unproject.xy + u_unproject.zw;
         vec2 kmin = min(k0, k1), kmax = max(k0, k1);   // u_unproject.y < 0 (the flipped projection)
 
-        vec4 np = hit ? texelFetch(s_normal, texel, 0) : vec4(0.0, 0.0, 1.0, 0.0);
+        vec4 np = hit ? gbuffer_normal_power(texel) : vec4(0.0, 0.0, 1.0, 0.0);   // unit normal, power
         vec2 ndc = (vec2(texel) + 0.5) / u_viewport * 2.0 - 1.0;   // gl_FragCoord.xy of light.frag
         vec3 p = view_position(ndc, depth);
-        vec3 n = normalize(np.xyz);              // fp16 storage: renormalise (light.frag)
+        vec3 n = np.xyz;
         for (int chunk = 0; chunk < u_count; chunk += CHUNK) {
             if (local < WORDS) tile_mask[local] = 0u;
             barrier();

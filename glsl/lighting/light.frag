@@ -6,6 +6,7 @@
 // ---------------------------------------------------------------------------------------
 #include "lighting.glsl"
 #include "view.glsl"
+#include "gbuffer.glsl"
 #if SHADOWS
 #include "shadow.glsl"
 uniform mat3 u_view_to_world;   // rotation part of the inverse view matrix
@@ -13,7 +14,6 @@ uniform float u_bias;           // normal offset, in shadow-map texels at the re
 flat in vec2 g_shadow;          // (first layer, extent)
 #endif
 
-uniform sampler2D s_normal;   // xyz normal, w specular power
 uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
 uniform vec2 u_viewport;      // pixels
 
@@ -39,12 +39,11 @@ void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
     float depth = texelFetch(s_depth, texel, 0).r;
     if (!(depth > 0.0)) discard;
-    vec4 np = texelFetch(s_normal, texel, 0);
+    vec4 np = gbuffer_normal_power(texel);   // unit normal, power
     vec2 ndc = gl_FragCoord.xy / u_viewport * 2.0 - 1.0;
     vec3 p = view_position(ndc, depth);
     LightTerms t;
-    // fp16 storage leaves |n| off by up to ~3e-4, which (N.H)^n multiplies by n: renormalise.
-    vec3 n = normalize(np.xyz);
+    vec3 n = np.xyz;
     if (!light_terms(p, n, np.w, g_center, g_to_unit, t)) discard;
     float vis = 1.0;
 #if SHADOWS

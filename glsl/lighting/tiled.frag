@@ -7,8 +7,8 @@
 // ---------------------------------------------------------------------------------------
 #include "lighting.glsl"
 #include "view.glsl"
+#include "gbuffer.glsl"
 
-uniform sampler2D s_normal;   // xyz normal, w specular power
 uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
 layout(std140) uniform Lights {   // BLOCK_LIGHTS lights from mask word u_first_word on
     vec4 u_lights[4 * BLOCK_LIGHTS];   // (centre, r), (to_unit col 0, g), (col 1, b), (col 2, 0)
@@ -34,10 +34,10 @@ void main() {
 #endif
     float depth = texelFetch(s_depth, texel, 0).r;
     if (!(depth > 0.0)) return;                  // written, not discarded: no clear needed
-    vec4 np = texelFetch(s_normal, texel, 0);
+    vec4 np = gbuffer_normal_power(texel);   // unit normal, power
     vec2 ndc = gl_FragCoord.xy / u_viewport * 2.0 - 1.0;
     vec3 p = view_position(ndc, depth);
-    vec3 n = normalize(np.xyz);                  // fp16 storage: renormalise (light.frag)
+    vec3 n = np.xyz;
     ivec2 tile = texel / u_tile;
     uint range = texelFetch(s_masks, ivec2(tile.x, tile.y + u_range_word * u_tiles.y), 0).r;
     int lo = max(int(range & 0xffffu), u_first_word);

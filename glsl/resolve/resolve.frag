@@ -4,6 +4,7 @@
 // stage's tone-mapped colour (include/display.glsl), when nothing comes between them.
 // ---------------------------------------------------------------------------------------
 #include "common.glsl"
+#include "gbuffer.glsl"
 #if HAS_LIGHT
 #include "specular.glsl"
 #endif
@@ -11,8 +12,6 @@
 #include "display.glsl"
 #endif
 
-uniform sampler2D s_albedo;
-uniform sampler2D s_specular;
 uniform sampler2D s_depth;
 #if HAS_LIGHT
 uniform sampler2D s_light;
@@ -40,10 +39,10 @@ void main() {
 #endif
         return;
     }
-    vec3 albedo = texelFetch(s_albedo, texel, 0).rgb;
+    vec3 albedo = gbuffer_albedo(texel);
     vec3 radiance = u_ambient * albedo;
 #if HAS_LIGHT
-    vec3 s = texelFetch(s_specular, texel, 0).rgb;
+    vec3 s = gbuffer_specular(texel);
     vec4 light = texelFetch(s_light, texel, 0);
     radiance += light.rgb * albedo + light_specular(light, texel) * s;
 #endif

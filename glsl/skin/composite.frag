@@ -3,10 +3,9 @@
 // scattered diffuse light plus the ambient and specular terms, which do not scatter.
 // ---------------------------------------------------------------------------------------
 #include "specular.glsl"
+#include "gbuffer.glsl"
 
 uniform sampler2D s_blur;      // sum of the profile's weighted Gaussian blurs
-uniform sampler2D s_albedo;
-uniform sampler2D s_specular;
 uniform sampler2D s_light;
 uniform vec3 u_ambient;
 
@@ -14,11 +13,11 @@ out vec4 o_color;
 
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    vec4 albedo = texelFetch(s_albedo, texel, 0);
 #if MASK_DISCARD
-    if (albedo.a != float(SKIN_ID)) discard;
+    if (gbuffer_material(texel) != float(SKIN_ID)) discard;
 #endif
+    vec3 albedo = gbuffer_albedo(texel);
     vec4 light = texelFetch(s_light, texel, 0);
-    vec3 spec = light_specular(light, texel) * texelFetch(s_specular, texel, 0).rgb;
-    o_color = vec4(texelFetch(s_blur, texel, 0).rgb + u_ambient * albedo.rgb + spec, 1.0);
+    vec3 spec = light_specular(light, texel) * gbuffer_specular(texel);
+    o_color = vec4(texelFetch(s_blur, texel, 0).rgb + u_ambient * albedo + spec, 1.0);
 }

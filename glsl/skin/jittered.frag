@@ -13,10 +13,9 @@
 // ---------------------------------------------------------------------------------------
 #include "sss.glsl"
 #include "specular.glsl"
+#include "gbuffer.glsl"
 
 uniform sampler2D s_diffuse;   // skin irradiance, rgb premultiplied by the skin mask in a
-uniform sampler2D s_albedo;
-uniform sampler2D s_specular;
 uniform sampler2D s_light;
 uniform vec3 u_ambient;
 uniform vec2 u_offsets[TAPS];  // tap positions in Hable's units
@@ -27,9 +26,8 @@ out vec4 o_color;
 
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
-    vec4 albedo = texelFetch(s_albedo, texel, 0);
 #if MASK_DISCARD
-    if (albedo.a != float(SKIN_ID)) discard;
+    if (gbuffer_material(texel) != float(SKIN_ID)) discard;
 #endif
     float d = texelFetch(s_depth, texel, 0).r;
     vec2 g = sss_slope(texel, d);
@@ -49,6 +47,6 @@ void main() {
     }
     // The centre tap always counts (skin, on its own plane) and weighs > 0 in every channel.
     vec4 light = texelFetch(s_light, texel, 0);
-    vec3 spec = light_specular(light, texel) * texelFetch(s_specular, texel, 0).rgb;
-    o_color = vec4(sum / weight + u_ambient * albedo.rgb + spec, 1.0);
+    vec3 spec = light_specular(light, texel) * gbuffer_specular(texel);
+    o_color = vec4(sum / weight + u_ambient * gbuffer_albedo(texel) + spec, 1.0);
 }

@@ -21,6 +21,7 @@ import time
 import moderngl
 
 from ..errors import ContextError
+from .geometry import GBUFFER_UNITS, gbuffer_defines, normal_samplers
 
 # Per light, seven vec4 of the storage buffer (light_list.vert).
 LIGHT_VEC4S = 7
@@ -227,12 +228,12 @@ class ComputeLights:
         assert CHUNK % 32 == 0 and CHUNK // 32 <= TILE * TILE <= 1024, (TILE, CHUNK)
         cs = io.programs.compute("lighting/light.comp", defines={
             "TILE": TILE, "CHUNK": CHUNK, "SPECULAR_RGB": rgb, "SHADOWS": shadows,
-            "ACCUMULATE": accumulate, "IMAGE_FORMAT": s.light_buffer})
-        io.bind(cs, s_normal="gbuffer.normal", s_depth="depth")
+            "ACCUMULATE": accumulate, "IMAGE_FORMAT": s.light_buffer, **gbuffer_defines(s)})
+        io.bind(cs, s_depth="depth", **normal_samplers(s))
         if shadows:
             pool = io.shared("shadow.pool")
-            pool.texture.use(2)                      # units 0 and 1 are the G-buffer's
-            io.uniforms(cs, s_shadow=2, u_shadow_res=float(pool.resolution), u_esm_k=s.shadow.esm_k,
+            pool.texture.use(GBUFFER_UNITS)          # the units before it are the G-buffer's
+            io.uniforms(cs, s_shadow=GBUFFER_UNITS, u_shadow_res=float(pool.resolution), u_esm_k=s.shadow.esm_k,
                         u_bias=s.shadow.bias, u_view_to_world=view.view[:3, :3].T)
         io.uniforms(cs, u_first=first, u_count=count, u_size=(view.width, view.height),
                     u_viewport=(float(view.width), float(view.height)), **view.view_uniforms())

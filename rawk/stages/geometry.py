@@ -3,6 +3,10 @@
 Each pixel's material id goes twice into the frame: into the stencil of the depth buffer
 (RawK, Engel FMX 2011: later material passes touch only their own pixels by the stencil
 test) and into the albedo target's alpha, for passes that test it in the shader instead.
+
+The colour targets' formats are the setting ``gbuffer``'s (:data:`LAYOUTS`); what each
+channel holds and how it is encoded is ``glsl/include/gbuffer.glsl``'s, which every program
+that reads them includes with :func:`gbuffer_defines`.
 """
 from __future__ import annotations
 
@@ -12,11 +16,45 @@ import numpy as np
 from ..gpu_scene import vertex_content
 from .base import Stage, Target
 
-# Material ids in the stencil and in gbuffer.albedo.a (exact in fp16). 0 is also what the
-# stencil is cleared to, so pixels that hit nothing read as opaque.
+# Material ids in the stencil and in gbuffer.albedo.a (exact in fp16 and as an 8-bit code:
+# at most 255). 0 is also what the stencil is cleared to, so pixels that hit nothing read as
+# opaque.
 MATERIAL_ID = {"opaque": 0, "skin": 1}
 
 GL_ALWAYS, GL_KEEP, GL_REPLACE = 0x0207, 0x1E00, 0x1E01
+GL_FRAMEBUFFER_SRGB = 0x8DB9
+
+# The colour targets of each G-buffer layout (setting ``gbuffer``; their channels are those
+# of glsl/include/gbuffer.glsl). full: 8 + 8 + 8 bytes; compact: 4 + 4 + 4. Both add the R32F
+# depth and the depth-stencil zbuffer (4 + 4 bytes).
+LAYOUTS: dict[str, dict[str, Target]] = {
+    "full": {"gbuffer.normal": Target("rgba16f"),      # xyz view normal, w specular power
+             "gbuffer.albedo": Target("rgba16f"),      # rgb linear albedo, a material id
+             "gbuffer.specular": Target("rgba16f")},   # rgb specular colour
+    "compact": {"gbuffer.normal": Target("rg16"),      # octahedral view normal
+                "gbuffer.albedo": Target("srgb8a8"),   # rgb albedo, a material id
+                "gbuffer.specular": Target("srgb8a8")},   # rgb specular colour, a power
+}
+
+
+def gbuffer_defines(settings) -> dict[str, bool]:
+    """The defines glsl/include/gbuffer.glsl needs: every program that reads the G-buffer's
+    colour targets (or writes them) is built with these."""
+    return {"GBUFFER_COMPACT": settings.get("gbuffer") == "compact"}
+
+
+# Texture units 0 to GBUFFER_UNITS - 1 take the depth and the targets normal_samplers() names
+# in the light passes (io.bind assigns them in order); the shadow pool or tile masks the next.
+GBUFFER_UNITS = 3
+
+
+def normal_samplers(settings) -> dict[str, str]:
+    """The slots ``gbuffer_normal_power()`` reads, by sampler: the compact layout keeps the
+    specular power in the specular target's alpha."""
+    out = {"s_normal": "gbuffer.normal"}
+    if settings.get("gbuffer") == "compact":
+        out["s_specular"] = "gbuffer.specular"
+    return out
 
 
 # Per instance, INSTANCE_VEC4S vec4 vertex attributes (divisor 1) of one buffer, in this
@@ -37,10 +75,7 @@ NO_INSTANCE = -1
 
 class GeometryStage(Stage):
     name = "geometry"
-    OUTPUTS = {
-        "gbuffer.normal": Target("rgba16f"),     # xyz view normal, w specular power
-        "gbuffer.albedo": Target("rgba16f"),     # rgb linear albedo, a material id
-        "gbuffer.specular": Target("rgba16f"),
+    DEPTHS = {
         "depth": Target("r32f"),                 # linear view depth, 0 = nothing hit
         "zbuffer": Target("depth24s8"),          # hardware depth test; stencil = material id
     }
@@ -55,7 +90,7 @@ class GeometryStage(Stage):
         return settings.pipeline == "prepass"
 
     def writes(self, settings):
-        return self.OUTPUTS
+        return {**LAYOUTS[settings.get("gbuffer")], **self.DEPTHS}
 
     def optional_writes(self, settings):
         # The MeshInstance id of each pixel: exact integers, nothing blends or filters them.
@@ -127,8 +162,11 @@ class GeometryStage(Stage):
         # Cleared: depth (0 = nothing hit), the material id in albedo.a and the z/stencil.
         # Every read of normal and specular is at a pixel drawn this frame (depth > 0 or a
         # skin id), so they are not: the clear cost as much as the draw (write_rate.py).
-        # A caller reading the normals (the normal output) gets zeros where nothing was hit.
-        cleared = ["gbuffer.albedo", "depth"] + ["gbuffer.normal"] * ("gbuffer.normal" in io.requested)
+        # A caller reading the normals (the normal output) gets zeros where nothing was hit
+        # (the compact layout's are decoded by a pass that writes them: Pipeline.readback_gbuffer).
+        compact = io.settings.get("gbuffer") == "compact"
+        clear_normal = "gbuffer.normal" in io.requested and not compact
+        cleared = ["gbuffer.albedo", "depth"] + ["gbuffer.normal"] * clear_normal
         clear = io.framebuffer(cleared, "zbuffer")
         clear.use()
         clear.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -143,6 +181,19 @@ class GeometryStage(Stage):
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
+        if compact:   # the sRGB targets encode what the shader writes (GL leaves it off)
+            ctx.enable_direct(GL_FRAMEBUFFER_SRGB)
+        try:
+            self._draw(io, ids)
+        finally:
+            if compact:
+                ctx.disable_direct(GL_FRAMEBUFFER_SRGB)
+            gl.stencil(False)
+            ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+            ctx.cull_face = "back"
+
+    def _draw(self, io, ids: bool) -> None:
+        ctx, view, gl = io.ctx, io.view, io.gl
         opaque = io.gpu.opaque(MATERIAL_ID)
         if opaque.items:
             self._upload(io, opaque)
@@ -162,8 +213,9 @@ class GeometryStage(Stage):
             if prog is None:                    # this frame's uniforms, once per program
                 prog = programs[variant] = io.programs.get(
                     "geometry/gbuffer.vert", "geometry/gbuffer.frag",
-                    defines={"TEXTURED": variant[0], "VERTEX_COLOR": variant[1], "IDS": ids})
-                io.uniforms(prog, u_proj=view.proj, s_albedo=0, **view.view_uniforms())
+                    defines={"TEXTURED": variant[0], "VERTEX_COLOR": variant[1], "IDS": ids,
+                             **gbuffer_defines(io.settings)})
+                io.uniforms(prog, u_proj=view.proj, s_texture=0, **view.view_uniforms())
                 materials[prog.glo] = None
             if batch.mesh.closed and outside[batch.first:batch.first + batch.count].all():
                 ctx.enable(moderngl.CULL_FACE)
@@ -182,6 +234,3 @@ class GeometryStage(Stage):
                 io.uniforms(prog, u_material=float(material))
             batch.texture.use(0)
             self._vao(io, prog, batch).render(moderngl.TRIANGLES, instances=batch.count)
-        gl.stencil(False)
-        ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        ctx.cull_face = "back"

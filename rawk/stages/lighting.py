@@ -10,6 +10,7 @@ import numpy as np
 from ..errors import SettingsError
 from .base import Stage, Target
 from .compute import ComputeLights, calibrated_light_path, light_path
+from .geometry import GBUFFER_UNITS, gbuffer_defines, normal_samplers
 from .tiled import VEC4S, TiledLights, block_lights
 
 
@@ -34,8 +35,8 @@ class LightingStage(Stage):
 
     def reads(self, settings):
         # "zbuffer" is the depth attachment (tested, not written; see light.geom). The
-        # compute pass reads only the first two, but falls back to the boxes without GL 4.3.
-        return ("gbuffer.normal", "depth", "zbuffer")
+        # compute pass reads only the G-buffer's, but falls back to the boxes without GL 4.3.
+        return (*normal_samplers(settings).values(), "depth", "zbuffer")
 
     def writes(self, settings):
         out = {"light": Target(settings.light_buffer)}
@@ -89,8 +90,8 @@ class LightingStage(Stage):
                     if batch.prepare is not None:   # renders this batch's maps: state is theirs
                         batch.prepare()
                     self._begin(io, prog, fbo)
-                    pool.texture.use(2)             # units 0 and 1 are the G-buffer's
-                    io.uniforms(prog, s_shadow=2, u_shadow_res=float(pool.resolution),
+                    pool.texture.use(GBUFFER_UNITS)
+                    io.uniforms(prog, s_shadow=GBUFFER_UNITS, u_shadow_res=float(pool.resolution),
                                 u_esm_k=s.shadow.esm_k, u_bias=s.shadow.bias,
                                 u_view_to_world=view.view[:3, :3].T)
                     batch.vao(prog).render(moderngl.POINTS, vertices=batch.count)
@@ -104,11 +105,11 @@ class LightingStage(Stage):
         tiles, words, pairs = self._tiled.upload(io, io.gpu.light_data, s.light_tile, per_block)
         prog = io.programs.get("fullscreen.vert", "lighting/tiled.frag",
                                defines={"SPECULAR_RGB": s.specular == "rgb", "BLOCK_LIGHTS": per_block,
-                                        "COUNT_PIXELS": self.count_pixels})
+                                        "COUNT_PIXELS": self.count_pixels, **gbuffer_defines(s)})
         ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
-        io.bind(prog, s_normal="gbuffer.normal", s_depth="depth")
-        self._tiled.masks.use(2)                # units 0 and 1 are the G-buffer's
-        io.uniforms(prog, s_masks=2, u_tiles=tiles, u_tile=s.light_tile, u_range_word=words,
+        io.bind(prog, s_depth="depth", **normal_samplers(s))
+        self._tiled.masks.use(GBUFFER_UNITS)
+        io.uniforms(prog, s_masks=GBUFFER_UNITS, u_tiles=tiles, u_tile=s.light_tile, u_range_word=words,
                     u_viewport=(view.width, view.height), **view.view_uniforms())
         if "Lights" in prog:
             prog["Lights"].binding = 0
@@ -133,7 +134,7 @@ class LightingStage(Stage):
         return io.programs.get("lighting/light.vert", "lighting/light.frag", "lighting/light.geom",
                                defines={"SPECULAR_RGB": s.specular == "rgb", "SHADOWS": shadows,
                                         "BOUNDS_FULLSCREEN": s.light_bounds == "fullscreen",
-                                        "COUNT_PIXELS": self.count_pixels})
+                                        "COUNT_PIXELS": self.count_pixels, **gbuffer_defines(s)})
 
     def _begin(self, io, prog, fbo) -> None:
         view, ctx = io.view, io.ctx
@@ -141,7 +142,7 @@ class LightingStage(Stage):
         io.uniforms(prog, u_view=view.view, u_proj=view.proj, u_near=view.camera.near,
                     u_pixel=(2.0 / view.width, 2.0 / view.height),
                     u_viewport=(view.width, view.height), **view.view_uniforms())
-        io.bind(prog, s_normal="gbuffer.normal", s_depth="depth")
+        io.bind(prog, s_depth="depth", **normal_samplers(io.settings))
         if io.settings.light_bounds != "fullscreen":   # tiled: the shadowed lights' boxes
             ctx.enable(moderngl.DEPTH_TEST)
             ctx.depth_func = ">="

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from .base import Stage, Target
 from .display import DisplayStage
+from .geometry import gbuffer_defines
 
 
 # ``hdr`` is fp32 whatever the light buffer: frame.hdr reads it back as float32, and an
@@ -41,7 +42,8 @@ class ResolveStage(Stage):
         # With display inside the pass and nothing reading hdr afterwards (the caller did
         # not ask for it), only the colour is written: hdr is the pass's widest write.
         hdr = display is None or "hdr" in io.live
-        defines = {"HAS_LIGHT": has_light, "SPECULAR_RGB": rgb, "DISPLAY": display is not None, "HDR": hdr}
+        defines = {"HAS_LIGHT": has_light, "SPECULAR_RGB": rgb, "DISPLAY": display is not None, "HDR": hdr,
+                   **gbuffer_defines(io.settings)}
         if display is not None:
             defines.update(display.defines(io.settings))
         prog = io.programs.get("fullscreen.vert", "resolve/resolve.frag", defines=defines)

@@ -28,7 +28,7 @@ import moderngl
 import numpy as np
 
 from .base import OVER, Stage
-from .geometry import MATERIAL_ID
+from .geometry import MATERIAL_ID, gbuffer_defines
 from .resolve import radiance_target
 
 SKIN_ID = MATERIAL_ID["skin"]
@@ -163,7 +163,8 @@ class SkinStage(Stage):
             samplers["s_light_specular"] = "light.specular"
         frame = _Frame(
             discard=self.mask == "discard",
-            defines={"MASK_DISCARD": self.mask == "discard", "SKIN_ID": SKIN_ID, "SPECULAR_RGB": rgb},
+            defines={"MASK_DISCARD": self.mask == "discard", "SKIN_ID": SKIN_ID, "SPECULAR_RGB": rgb,
+                     **gbuffer_defines(s)},
             uniforms={"u_pixel_size": (2.0 / (view.proj[0, 0] * view.width), 2.0 / (view.proj[1, 1] * view.height)),
                       "u_orthographic": float(view.orthographic),
                       "u_guard": s.get("sss.width"), "u_ambient": tuple(io.scene.ambient)},
