@@ -15,7 +15,7 @@ from .gpu_scene import GpuScene
 from .scene import Camera, Scene
 from .settings import Settings
 from .shaders import ProgramCache
-from .stages.base import FORMATS, FRONT_FACE, INTERNAL_FORMATS, OVER, Stage, Target
+from .stages.base import FORMATS, FRONT_FACE, OVER, Stage, Target
 
 
 BACK = "#back"   # suffix of the second texture of a slot that a stage updates in place
@@ -261,8 +261,7 @@ class Pipeline:
                     if target.format == "depth24s8":
                         self._add_stencil(tex)
                 else:
-                    tex = self.ctx.texture((w, h), comps, dtype=dtype,
-                                           internal_format=INTERNAL_FORMATS.get(target.format))
+                    tex = self.ctx.texture((w, h), comps, dtype=dtype)
             except moderngl.Error as e:
                 raise ContextError(f"could not allocate the {w}x{h} {target.format} target "
                                    f"{slot!r} ({e})") from None

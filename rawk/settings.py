@@ -95,9 +95,9 @@ class LightingSettings(_Group):
     gbuffer: str = option(
         "G-buffer layout (`pipeline=prepass`): `full` stores the view normal, specular power, "
         "albedo and specular colour in fp16 (28 bytes of colour a pixel with the linear depth); "
-        "`compact` stores the normal octahedrally in RG16, albedo and specular colour in sRGB8 "
-        "(clamped to [0, 1]) and the specular power in 8 bits (log2(1 + power), clamped to "
-        "4095): 16 bytes, for GPUs where the G-buffer pass is bound by its writes "
+        "`compact` stores the normal octahedrally in RG16, albedo and specular colour in 8 bits "
+        "of their square root (clamped to [0, 1]) and the specular power in 8 bits (log2(1 + "
+        "power), clamped to 4095): 16 bytes, for GPUs where the G-buffer pass is bound by its writes "
         "(docs/NUMERICS.md gives each encoding's error).",
         presets="full", choices=("full", "compact"))
     light_bounds: str = option(

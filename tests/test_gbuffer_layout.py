@@ -1,4 +1,4 @@
-"""gbuffer=compact (octahedral RG16 normals, sRGB8 albedo and specular, 8-bit log power)
+"""gbuffer=compact (octahedral RG16 normals, 8-bit gamma-2 albedo and specular, 8-bit log power)
 against the full fp16 layout, the closed form and the reference: each encoding's error
 bound (docs/NUMERICS.md, "G-buffer layouts"), the shading it gives, the material id and
 skin mask, the normal and albedo outputs, and every light path."""
@@ -37,20 +37,18 @@ POWER_LOG2_HALF_STEP = 6.0 / 255.0
 POWER_MAX = 4095.0
 
 
-def srgb_encode(c):
-    c = np.clip(c, 0.0, 1.0)
-    return np.where(c <= 0.0031308, 12.92 * c, 1.055 * c ** (1 / 2.4) - 0.055)
+def colour_error(c):
+    """Largest |decoded - c| of a compact colour: sqrt(c) is rounded to the nearest of 255
+    steps, so it moves by at most half a step, and c by at most (sqrt(c) + 1/510)^2 - c
+    (the step above is the larger: the decoding is convex); fp32 adds ~1e-7."""
+    c = np.minimum(np.asarray(c, np.float64), 1.0)
+    return (np.sqrt(c) + 0.5 / 255) ** 2 - c + 1e-6
 
 
-def srgb_decode(c):
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
-
-def srgb8_step(c):
-    """One sRGB8 step above linear value c: GL leaves the conversion's rounding to the
-    implementation (llvmpipe stores codes up to 0.6 off the exact curve), so a stored value
-    is within one step of c (the step above is the larger: the decoding is convex)."""
-    return srgb_decode(np.minimum(srgb_encode(c) + 1 / 255, 1.0)) - np.minimum(c, 1.0)
+def colour_codes(c):
+    """The compact layout's stored colour: round(255 sqrt(c)) / 255, squared."""
+    g = np.round(np.sqrt(np.clip(c, 0.0, 1.0)) * 255) / 255
+    return g * g
 
 
 def lobe_bound(power, normal_angle, power_rel):
@@ -108,8 +106,7 @@ def roundtrip(ctx, normals: np.ndarray, powers: np.ndarray, layout: str) -> np.n
     for slot in ("gbuffer.normal", "gbuffer.albedo", "gbuffer.specular"):
         fmt = LAYOUTS[layout][slot].format
         comps, dtype, _ = FORMATS[fmt]
-        targets.append(ctx.texture((w, h), comps, dtype=dtype,
-                                   internal_format=0x8C43 if fmt == "srgb8a8" else None))
+        targets.append(ctx.texture((w, h), comps, dtype=dtype))
     out = ctx.texture((w, h), 4, dtype="f4")
     enc = ctx.program(vertex_shader="#version 330 core\n" + VERT, fragment_shader=_source(compact, ENCODE))
     dec = ctx.program(vertex_shader="#version 330 core\n" + VERT, fragment_shader=_source(compact, DECODE))
@@ -252,7 +249,7 @@ def shading_bound(layout, diffuse, spec_rgb, albedo, specular, power):
     buffer, exact RGB specular), plus the 2e-3 the full layout's closed-form tests allow."""
     albedo, specular = np.asarray(albedo), np.asarray(specular)
     if layout == "compact":
-        d_albedo, d_spec = srgb8_step(albedo), srgb8_step(specular)
+        d_albedo, d_spec = colour_error(albedo), colour_error(specular)
         lobe = lobe_bound(power, OCT_MAX_ANGLE, compact_power_rel(power))
     else:
         d_albedo, d_spec = albedo * 2.0 ** -10, specular * 2.0 ** -10
@@ -284,7 +281,7 @@ def test_glossy_plane_within_each_layouts_bound_of_the_closed_form(render, power
 
 def test_glossy_scene_against_the_reference(gl_ctx):
     """The reference (rawk.reference, as rawk bench measures) of a sphere and plane at power
-    2048: compact's RMSE stays within 1.5x of the full layout's plus an sRGB8 step's share."""
+    2048: compact's RMSE stays within 1.5x of the full layout's plus an 8-bit step's share."""
     from rawk.bench import errors
     from rawk.reference import render_reference
     scene, _, _, _ = glossy_plane(2048.0)
@@ -298,7 +295,7 @@ def test_glossy_scene_against_the_reference(gl_ctx):
     for layout in ("full", "compact"):
         with rawk.Renderer(w, h, ctx=gl_ctx, settings=rawk.Settings(gbuffer=layout, **keys)) as r:
             out[layout] = errors(r.render(scene).hdr.astype(np.float64), truth)
-    # sRGB8 albedo and specular: about 1 % of the radiance, so the RMSE grows by at most that.
+    # 8-bit albedo and specular: about 1 % of the radiance, so the RMSE grows by at most that.
     scale = float(np.sqrt(np.mean(truth[np.isfinite(truth)] ** 2)))
     assert out["compact"]["rmse"] <= 1.5 * out["full"]["rmse"] + 0.01 * scale, out
     assert out["compact"]["max_err"] <= out["full"]["max_err"] + 0.05 * float(np.nanmax(truth)), out
@@ -356,7 +353,7 @@ def test_normal_and_albedo_outputs_agree_within_the_encodings(gl_ctx):
     turn = angles(n_full / np.linalg.norm(n_full, axis=1, keepdims=True), n_compact)
     assert turn.max() <= OCT_MAX_ANGLE + FP16_MAX_ANGLE + 1e-6, turn.max()
     a_full, a_compact = full.albedo[hit].astype(np.float64), compact.albedo[hit].astype(np.float64)
-    assert (np.abs(a_compact - a_full) <= srgb8_step(a_full) + 2.0 ** -10 * a_full + 1e-6).all()
+    assert (np.abs(a_compact - a_full) <= colour_error(a_full) + 2.0 ** -10 * a_full).all()
     assert np.abs(a_compact - a_full).max() > 1e-4         # 8 bits, not fp16
 
 
@@ -392,8 +389,22 @@ def test_every_light_path_reads_the_compact_layout(render, gl_ctx, bounds, specu
     assert compact.hdr.max() > 0.1
     # The same G-buffer, another light path: as close as the full layout's paths are.
     assert np.abs(compact.hdr - boxes.hdr).max() < 1e-3
-    # Against the full layout: sRGB8 albedo (>= 0.4 here: a step is <= 1.6 % of it), the
+    # Against the full layout: 8-bit albedo (>= 0.4 here: half a step is <= 0.7 % of it), the
     # specular colour and the power's lobe (<= 0.7 %), and the fp16 normals.
     gap = np.abs(compact.hdr - full.hdr)
     assert (gap <= 0.025 * np.abs(full.hdr) + 2e-3).all(), (gap - 0.025 * np.abs(full.hdr)).max()
     assert gap.max() > 1e-4
+
+
+def test_compact_albedo_output_is_the_stored_code(gl_ctx):
+    """Colours are rounded by the include, not the hardware: the albedo read back is
+    round(255 sqrt(a))^2 / 255^2 exactly (to fp32), whichever GPU wrote it; > 1 clamps."""
+    for albedo in ((0.3, 0.45, 0.2), (0.0123, 0.5, 1.0), (2.0, 0.999, 0.0)):
+        scene = plane_scene(ANGLED, albedo=albedo, size=6.0)
+        with rawk.Renderer(32, 24, ctx=gl_ctx, settings=rawk.Settings(gbuffer="compact")) as r:
+            frame = r.render(scene, outputs=("albedo", "depth"))
+        hit = np.isfinite(frame.depth)
+        assert hit.sum() > 100
+        want = colour_codes(np.asarray(albedo))
+        np.testing.assert_allclose(frame.albedo[hit], np.broadcast_to(want, (hit.sum(), 3)), rtol=1e-6, atol=1e-7)
+        assert (np.abs(want - np.minimum(albedo, 1.0)) <= colour_error(albedo)).all()

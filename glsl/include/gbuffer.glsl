@@ -9,11 +9,14 @@
 //     gbuffer.normal   RG16     octahedral view normal (Cigolle, Donow, Evangelakos, Mara,
 //                               McGuire, Meyer, "A Survey of Efficient Representations for
 //                               Independent Unit Vectors", JCGT 3(2), 2014)
-//     gbuffer.albedo   SRGB8_ALPHA8  rgb albedo, a material id (code = id)
-//     gbuffer.specular SRGB8_ALPHA8  rgb specular colour, a specular power as
-//                               log2(1 + power) / POWER_LOG2_MAX in 8 bits
-// The sRGB targets are encoded by the hardware on write (GL_FRAMEBUFFER_SRGB, set by the
-// geometry pass) and decoded on fetch; the codes of the UNORM channels are chosen here.
+//     gbuffer.albedo   RGBA8    rgb sqrt(albedo), a material id (code = id)
+//     gbuffer.specular RGBA8    rgb sqrt(specular colour), a specular power as
+//                               log2(1 + power) / POWER_LOG2_MAX
+// Colours are stored with a gamma of 2 (the square root; decoded by a multiply): a code
+// step is about 2 / (255 sqrt(c)) of c (1.2 % at 0.4, 3.5 % at 0.05), finer than sRGB8's
+// above 0.2 and within 1.3x of it above 0.01. Rounded here rather than by the hardware's
+// sRGB conversion, which cost llvmpipe a quarter of the pass and whose rounding GL leaves
+// to the implementation: every code is chosen here, the same on any GPU.
 // Errors of each encoding: docs/NUMERICS.md, "G-buffer layouts".
 // ---------------------------------------------------------------------------------------
 #ifndef GBUFFER_COMPACT
@@ -38,6 +41,14 @@ const float POWER_LOG2_MAX = 12.0;
 // the implementation converts (GL prefers rounding to nearest but allows the other
 // neighbour): a quarter step above k rounds and truncates to k alike.
 float unorm_code(float k, float max_code) { return (k + 0.25) / max_code; }
+vec3 unorm_code(vec3 k, float max_code) { return (k + 0.25) / max_code; }
+
+// Colour c in [0, 1] as its gamma-2 code, and back.
+vec3 colour_code(vec3 c) { return round(sqrt(clamp(c, 0.0, 1.0)) * UNORM8_MAX); }
+vec3 colour_decode(vec3 stored) {
+    vec3 g = round(stored * UNORM8_MAX) / UNORM8_MAX;
+    return g * g;
+}
 
 // Sign with +1 at 0, so the fold below maps the equator (z = 0) onto itself.
 vec2 oct_sign(vec2 v) { return vec2(v.x >= 0.0 ? 1.0 : -1.0, v.y >= 0.0 ? 1.0 : -1.0); }
@@ -72,9 +83,10 @@ void gbuffer_encode(vec3 n, float power, vec3 albedo, float material, vec3 specu
 #if GBUFFER_COMPACT
     vec2 code = round(oct_encode(n) * OCT_CENTRE) + OCT_CENTRE;
     out_normal = vec4(unorm_code(code.x, UNORM16_MAX), unorm_code(code.y, UNORM16_MAX), 0.0, 0.0);
-    // rgb: the UNORM8 sRGB targets clamp to [0, 1].
-    out_albedo = vec4(albedo, unorm_code(material, UNORM8_MAX));
-    out_specular = vec4(specular, unorm_code(power_code(power), UNORM8_MAX));
+    // Colours clamp to [0, 1].
+    out_albedo = vec4(unorm_code(colour_code(albedo), UNORM8_MAX), unorm_code(material, UNORM8_MAX));
+    out_specular = vec4(unorm_code(colour_code(specular), UNORM8_MAX),
+                        unorm_code(power_code(power), UNORM8_MAX));
 #else
     out_normal = vec4(n, power);
     out_albedo = vec4(albedo, material);     // ids are small integers: exact in fp16
@@ -95,7 +107,13 @@ vec4 gbuffer_normal_power(ivec2 texel) {
 #endif
 }
 
-vec3 gbuffer_albedo(ivec2 texel) { return texelFetch(s_albedo, texel, 0).rgb; }
+vec3 gbuffer_albedo(ivec2 texel) {
+#if GBUFFER_COMPACT
+    return colour_decode(texelFetch(s_albedo, texel, 0).rgb);
+#else
+    return texelFetch(s_albedo, texel, 0).rgb;
+#endif
+}
 
 // The material id (geometry.py MATERIAL_ID), an exact integer in either layout.
 float gbuffer_material(ivec2 texel) {
@@ -106,4 +124,10 @@ float gbuffer_material(ivec2 texel) {
 #endif
 }
 
-vec3 gbuffer_specular(ivec2 texel) { return texelFetch(s_specular, texel, 0).rgb; }
+vec3 gbuffer_specular(ivec2 texel) {
+#if GBUFFER_COMPACT
+    return colour_decode(texelFetch(s_specular, texel, 0).rgb);
+#else
+    return texelFetch(s_specular, texel, 0).rgb;
+#endif
+}

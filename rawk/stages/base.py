@@ -20,7 +20,6 @@ if TYPE_CHECKING:
 # Bytes per texel, and moderngl (components, dtype) per format.
 FORMATS: dict[str, tuple[int, str, int]] = {
     "rgba8": (4, "f1", 4),
-    "srgb8a8": (4, "f1", 4),        # rgb sRGB-encoded on write, decoded on fetch; alpha linear
     "rg16": (2, "nu2", 4),          # UNORM16
     "rgba16f": (4, "f2", 8),
     "rgba32f": (4, "f4", 16),
@@ -29,10 +28,6 @@ FORMATS: dict[str, tuple[int, str, int]] = {
     "depth24": (1, "depth", 4),
     "depth24s8": (1, "depth", 4),   # depth + an 8-bit stencil (material ids, RawK)
 }
-
-# GL internal formats where moderngl's (components, dtype) default is another one.
-GL_SRGB8_ALPHA8 = 0x8C43
-INTERNAL_FORMATS: dict[str, int] = {"srgb8a8": GL_SRGB8_ALPHA8}
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,6 @@ from .base import Stage, Target
 MATERIAL_ID = {"opaque": 0, "skin": 1}
 
 GL_ALWAYS, GL_KEEP, GL_REPLACE = 0x0207, 0x1E00, 0x1E01
-GL_FRAMEBUFFER_SRGB = 0x8DB9
 
 # The colour targets of each G-buffer layout (setting ``gbuffer``; their channels are those
 # of glsl/include/gbuffer.glsl). full: 8 + 8 + 8 bytes; compact: 4 + 4 + 4. Both add the R32F
@@ -32,8 +31,8 @@ LAYOUTS: dict[str, dict[str, Target]] = {
              "gbuffer.albedo": Target("rgba16f"),      # rgb linear albedo, a material id
              "gbuffer.specular": Target("rgba16f")},   # rgb specular colour
     "compact": {"gbuffer.normal": Target("rg16"),      # octahedral view normal
-                "gbuffer.albedo": Target("srgb8a8"),   # rgb albedo, a material id
-                "gbuffer.specular": Target("srgb8a8")},   # rgb specular colour, a power
+                "gbuffer.albedo": Target("rgba8"),     # rgb sqrt(albedo), a material id
+                "gbuffer.specular": Target("rgba8")},   # rgb sqrt(specular colour), a power
 }
 
 
@@ -181,13 +180,9 @@ class GeometryStage(Stage):
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
-        if compact:   # the sRGB targets encode what the shader writes (GL leaves it off)
-            ctx.enable_direct(GL_FRAMEBUFFER_SRGB)
         try:
             self._draw(io, ids)
         finally:
-            if compact:
-                ctx.disable_direct(GL_FRAMEBUFFER_SRGB)
             gl.stencil(False)
             ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
             ctx.cull_face = "back"
