@@ -12,7 +12,8 @@ def test_includes_are_inlined_once_after_version_and_defines():
     assert lines[1:3] == ["#define B 2", "#define SPECULAR_RGB 1"]
     # Includes inside #if blocks are inlined too; the compiler drops the disabled text.
     assert files == ["lighting/light.frag", "include/lighting.glsl", "include/common.glsl",
-                     "include/view.glsl", "include/shadow.glsl", "include/cube_faces.glsl"]
+                     "include/view.glsl", "include/gbuffer.glsl", "include/shadow.glsl",
+                     "include/cube_faces.glsl"]
     assert src.count("float lum(vec3 c)") == 1
     assert "#include" not in src
 
