@@ -1,6 +1,7 @@
 """The GLSL loader: includes once, defines first, errors mapped back to file and line."""
 import pytest
 
+from rawk import model
 from rawk.errors import ContextError
 from rawk.shaders import ProgramCache, assemble
 
@@ -9,7 +10,10 @@ def test_includes_are_inlined_once_after_version_and_defines():
     src, files = assemble("lighting/light.frag", {"SPECULAR_RGB": True, "B": 2})
     lines = src.splitlines()
     assert lines[0] == "#version 330 core"
-    assert lines[1:3] == ["#define B 2", "#define SPECULAR_RGB 1"]
+    # The shading model's shared constants come with every program's own defines, sorted.
+    defines = sorted([("B", "2"), ("SPECULAR_RGB", "1"), *model.GLSL.items()])
+    assert lines[1:1 + len(defines)] == [f"#define {k} {v}" for k, v in defines]
+    assert "#define HEAD_ON 1.000000000e-05" in lines
     # Includes inside #if blocks are inlined too; the compiler drops the disabled text.
     assert files == ["lighting/light.frag", "include/lighting.glsl", "include/common.glsl",
                      "include/view.glsl", "include/shadow.glsl", "include/cube_faces.glsl"]
