@@ -47,8 +47,9 @@ def run(code: str, folder: Path, check: str) -> None:
 
 
 def test_readme_blocks_are_the_ones_tested():
-    assert [lang for lang, _ in BLOCKS] == ["python", "python", "python", "json"]
-    for code in PYTHON:
+    assert [lang for lang, _ in BLOCKS] == ["python", "python", "python", "python", "json"]
+    # The intrinsics block keeps its size: K is in the pixels of that frame.
+    for code in PYTHON[:3]:
         assert small(code) != code, "a README block has no size this test can shrink"
 
 
@@ -91,3 +92,22 @@ def test_dataset_block_and_batch_line(folder):
     assert all(d.shape == (24, 24) and np.isfinite(d).any() for d in depths)
     # An orbit: every camera sees the scene from elsewhere.
     assert len({f.tobytes() for f in frames}) == len(frames)
+
+
+def test_intrinsics_block_reads_back_every_output(folder):
+    run(PYTHON[3], folder, """
+import numpy as np
+assert f.color.shape == (480, 640, 3)
+ball = f.instance == 7
+assert set(np.unique(f.instance)) == {-1, 7} and 1000 < ball.sum() < 0.5 * ball.size
+assert (f.semantic[ball] == 1).all() and (f.semantic[~ball] == -1).all()
+np.testing.assert_allclose(np.linalg.norm(f.normal[ball], axis=-1), 1.0, atol=1e-3)
+assert (f.normal[~ball] == 0).all() and (f.albedo[~ball] == 0).all()
+np.testing.assert_allclose(f.meta["camera"]["K"], K)
+# The sphere's centre, 1 m below the optical axis at 5 m, projects to (u, v) = (cx, cy + fy / 5)
+# = (322.5, 355): the ray there meets the sphere at depth 5 (1 - 0.5 / sqrt(26)), and its 40
+# facets lie up to r (1 - cos(pi / 40)) = 1.5 mm inside it.
+depth = f.depth[355, 322:324].mean()
+assert 0 <= depth - 5 * (1 - 0.5 / np.sqrt(26)) < 2e-3, depth
+assert ball[355, 322] and ball[355, 323]
+""")
