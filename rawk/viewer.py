@@ -257,6 +257,13 @@ def open_window(width: int, height: int, title: str):
     return window
 
 
+def lights_text(scene: Scene) -> str:
+    """The overlay's light count: every light of the scene. (The frame stats' ``lights``
+    counts only those the light buffer packs, without the shadowed ones.)"""
+    n, shadowed = len(scene.lights), sum(1 for l in scene.lights if l.shadows)
+    return f"{n} light{'' if n == 1 else 's'}" + (f", {shadowed} shadowed" if shadowed else "")
+
+
 def _free_name(pattern: str = "rawk-{:04d}.png") -> Path:
     n = 1
     while Path(pattern.format(n)).exists():
@@ -392,7 +399,7 @@ class Viewer:
             (f"rawk  {s.get('renderer', '')}  {self.renderer.width}x{self.renderer.height}", DIM),
             (f"{mode} camera  H: help  O: hide", DIM),
             (f"frame\t{self.frame_ms:.2f}\tms  {fps:.1f} fps", WHITE),
-            (f"cpu\t{s.get('cpu_ms', 0.0):.2f}\tms  {s.get('lights', 0)} lights", WHITE),
+            (f"cpu\t{s.get('cpu_ms', 0.0):.2f}\tms  {lights_text(self.scene)}", WHITE),
             (f"gpu\t{sum(gpu.values()):.2f}\tms  (a few frames late)", WHITE),
         ]
         lines += [(f"  {stage}\t{ms:.2f}\tms", WHITE) for stage, ms in gpu.items()]

@@ -7,6 +7,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import glfw
 import numpy as np
@@ -15,8 +16,10 @@ from PIL import Image
 
 from rawk.demo import animate, demo_scene
 from rawk.overlay import MARGIN, PANEL
+from rawk.scene import PointLight, Scene
 from rawk.settings import Settings, options
-from rawk.viewer import FIXED_STEP, KEYMAP, MOVE_KEYS, SettingsMenu, Viewer, help_lines, step_value
+from rawk.viewer import (FIXED_STEP, KEYMAP, MOVE_KEYS, SettingsMenu, Viewer, help_lines, lights_text,
+                         step_value)
 
 ROOT = Path(__file__).resolve().parent.parent
 W, H, FRAMES = 160, 90, 5
@@ -124,3 +127,21 @@ def test_animate_moves_the_demo_lights_like_a_rebuild():
     scene = demo_scene()
     animate(scene, 2.5)
     assert [l.position for l in scene.lights] == [l.position for l in demo_scene(time=2.5).lights]
+
+
+def test_overlay_counts_every_light_of_the_scene(render):
+    scene = demo_scene()
+    shadowed = sum(1 for l in scene.lights if l.shadows)
+    assert len(scene.lights) == 406 and shadowed == 5
+    # The frame stats count only the lights the light buffer packs (not the shadowed ones).
+    assert render(scene, 16, 16).stats["lights"] == 401
+    assert lights_text(scene) == "406 lights, 5 shadowed"
+    # The status panel's text, from a stand-in for a viewer (no window needed).
+    shown = SimpleNamespace(scene=scene, stats={"lights": 401, "gpu_ms": {}}, frame_ms=0.0,
+                            rig=SimpleNamespace(fly=False), paused=False, message="",
+                            renderer=SimpleNamespace(width=16, height=16))
+    text = "\n".join(line for line, _ in Viewer._status_lines(shown))
+    assert "406 lights, 5 shadowed" in text and "401" not in text
+    one = Scene()
+    one.add_light(PointLight((0.0, 1.0, 0.0)))
+    assert lights_text(one) == "1 light"
