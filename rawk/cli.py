@@ -19,6 +19,26 @@ def _positive(text: str) -> int:
     return value
 
 
+def _size(text: str) -> str:
+    # Checked in main, after parsing: a bad size is a settings error (one line, exit 3),
+    # not argparse's usage message (exit 2, the scene code).
+    return text
+
+
+def _check_sizes(args) -> None:
+    for name in ("width", "height"):
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        try:
+            number = int(value)
+        except (TypeError, ValueError):
+            number = 0
+        if number < 1:
+            raise SettingsError(f"--{name}: expected a positive integer, got {value}")
+        setattr(args, name, number)
+
+
 def _gpus(text: str) -> list[int]:
     try:
         values = [int(t) for t in text.split(",")]
@@ -32,8 +52,8 @@ def _gpus(text: str) -> list[int]:
 def _scene_arguments(p: argparse.ArgumentParser) -> None:
     """What ``render`` and ``view`` share: the scene, the image size and the settings."""
     p.add_argument("scene", nargs="?", help="scene JSON or a model file (default: the RawK demo)")
-    p.add_argument("--width", type=int, default=1280)
-    p.add_argument("--height", type=int, default=720)
+    p.add_argument("--width", type=_size, default=1280)
+    p.add_argument("--height", type=_size, default=720)
     p.add_argument("--preset", help="fast | balanced | reference")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting (repeatable); see the README's settings table")
@@ -72,8 +92,8 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="GPU time per stage and error against the exact reference, "
                        "for the presets and one-knob sweeps")
     b.add_argument("scene", nargs="?", help="scene JSON or a model file (default: the RawK demo)")
-    b.add_argument("--width", type=_positive, default=320)
-    b.add_argument("--height", type=_positive, default=180)
+    b.add_argument("--width", type=_size, default=320)
+    b.add_argument("--height", type=_size, default=180)
     b.add_argument("--frames", type=_positive, default=5, help="timed frames per configuration")
     b.add_argument("--json", action="store_true", help="one JSON line per configuration")
     b.add_argument("--plot", metavar="PNG", help="error against time, the Pareto front marked (matplotlib)")
@@ -94,8 +114,8 @@ def _parser() -> argparse.ArgumentParser:
     j.add_argument("--ray", nargs="?", const=True, metavar="ADDRESS",
                    help="render on Ray actors: a local Ray instance, or the cluster at ADDRESS "
                    "(put --ray after JOBS, or write --ray=ADDRESS)")
-    j.add_argument("--width", type=_positive, default=1280, help="frame width of jobs that give none")
-    j.add_argument("--height", type=_positive, default=720, help="frame height of jobs that give none")
+    j.add_argument("--width", type=_size, default=1280, help="frame width of jobs that give none")
+    j.add_argument("--height", type=_size, default=720, help="frame height of jobs that give none")
     j.add_argument("--preset", help="fast | balanced | reference (under each job's settings)")
     j.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting for every job (repeatable; a job's own settings win)")
@@ -226,6 +246,7 @@ def _info(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
+        _check_sizes(args)
         return {"render": _render, "view": _view, "bench": _bench, "batch": _batch,
                 "info": _info}[args.command](args)
     except (RawkError, OSError) as e:

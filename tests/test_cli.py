@@ -88,3 +88,16 @@ def test_unwritable_output_is_a_clean_error(tmp_path, capsys):
     scene = write_scene(tmp_path)
     assert main(["render", str(scene), "-o", "/proc/nope/x.png", "--width", "8", "--height", "8"]) != 0
     assert capsys.readouterr().err.startswith("rawk: error:")
+
+
+@pytest.mark.parametrize("command", [["render", "-o", "x.png"], ["bench"], ["view"],
+                                     ["batch", "jobs.jsonl", "--out", "out"]])
+@pytest.mark.parametrize("size", [["--width", "0"], ["--height", "-2"], ["--width", "1e3"]])
+def test_a_size_that_is_not_a_positive_integer_is_a_settings_error(tmp_path, monkeypatch, capsys,
+                                                                    command, size):
+    monkeypatch.chdir(tmp_path)
+    assert main([*command, *size]) == EXIT_SETTINGS
+    err = capsys.readouterr().err.splitlines()
+    name, value = size
+    assert err == [f"rawk: error: {name}: expected a positive integer, got {value}"]
+    assert list(tmp_path.iterdir()) == []      # checked before anything is loaded or written
