@@ -1,6 +1,6 @@
 """Build a scene in code, render it headless, change it, and render it again.
 
-    python examples/build_scene.py [--width 640 --height 360] [--out scene]
+    python examples/build_scene.py [--width 640 --height 360] [--out out/scene]
 
 Writes ``OUT/first.png`` and ``OUT/second.png`` (the lamp moved and brighter, the ball gone).
 """
@@ -36,7 +36,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=360)
-    p.add_argument("--out", default="scene", help="folder for first.png and second.png")
+    p.add_argument("--out", default="out/scene", help="folder for first.png and second.png "
+                   "(default: %(default)s; a checkout's .gitignore covers out/)")
     args = p.parse_args()
 
     scene, ball, lamp = build()

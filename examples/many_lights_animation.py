@@ -1,7 +1,7 @@
 """The RawK demo hall lit by a thousand moving lights, rendered headless to numbered frames.
 
     python examples/many_lights_animation.py [--lights 1000] [--frames 24] [--fps 24]
-                                             [--width 640 --height 360] [--out frames]
+                                             [--width 640 --height 360] [--out out/frames]
 
 The scene is built once; each frame moves its lights along their orbits
 (``rawk.demo.animate``) and swings the camera a little around its target, so only the
@@ -39,7 +39,8 @@ def main() -> None:
     p.add_argument("--fps", type=float, default=24.0, help="frames per second of animation time")
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=360)
-    p.add_argument("--out", default="frames", help="folder for the numbered PNG frames")
+    p.add_argument("--out", default="out/frames", help="folder for the numbered PNG frames "
+                   "(default: %(default)s; a checkout's .gitignore covers out/)")
     args = p.parse_args()
 
     scene = demo_scene(lights=args.lights)

@@ -1,6 +1,6 @@
 """Render a model headless (EGL) and write its display colour, HDR radiance and depth.
 
-    python examples/render_model.py [MODEL] [--width 640 --height 360] [--out render]
+    python examples/render_model.py [MODEL] [--width 640 --height 360] [--out out/render]
 
 MODEL is any file trimesh reads (glTF/GLB with textures, OBJ+MTL, PLY, STL), for example
 /usr/share/assimp/models/glTF2/BoxTextured-glTF/BoxTextured.gltf; ``Scene.for_model``
@@ -44,7 +44,8 @@ def main() -> None:
     p.add_argument("model", nargs="?", help="a model file (default: built-in primitives)")
     p.add_argument("--width", type=int, default=640)
     p.add_argument("--height", type=int, default=360)
-    p.add_argument("--out", default="render", help="folder for color.png, hdr.npy, depth.npy")
+    p.add_argument("--out", default="out/render", help="folder for color.png, hdr.npy, depth.npy "
+                   "(default: %(default)s; a checkout's .gitignore covers out/)")
     args = p.parse_args()
 
     scene = rawk.Scene.for_model(args.model) if args.model else rawk.Scene.from_dict(STILL_LIFE)
