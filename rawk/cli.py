@@ -60,6 +60,7 @@ def _scene_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .bench import FRAMES, WARMUP
     p = argparse.ArgumentParser(prog="rawk", description="Light pre-pass deferred lighting, "
                                 "ellipsoidal shadows and screen-space skin (RawK) for Python.")
     p.add_argument("--version", action="version", version=f"rawk {__version__}")
@@ -94,9 +95,12 @@ def _parser() -> argparse.ArgumentParser:
     b.add_argument("scene", nargs="?", help="scene JSON or a model file (default: the RawK demo)")
     b.add_argument("--width", type=_size, default=320)
     b.add_argument("--height", type=_size, default=180)
-    b.add_argument("--frames", type=_positive, default=5, help="timed frames per configuration")
+    b.add_argument("--frames", type=_positive, default=FRAMES,
+                   help=f"timed frames per configuration, after {WARMUP} untimed; GPU ms are "
+                   "their median (default %(default)s)")
     b.add_argument("--json", action="store_true", help="one JSON line per configuration")
-    b.add_argument("--plot", metavar="PNG", help="error against time, the Pareto front marked (matplotlib)")
+    b.add_argument("--plot", metavar="PNG", help="error against time, the Pareto front marked; "
+                   "with --no-reference, time per configuration (needs matplotlib)")
     b.add_argument("--no-reference", action="store_true", help="times only, no error columns")
     b.add_argument("--gpu", type=int, help="EGL device index")
 
@@ -194,6 +198,8 @@ def _bench(args) -> int:
     import sys
 
     from . import bench
+    if args.plot:                 # before the scene and the minutes of rendering
+        bench.require_plot(args.plot)
     scene = _load_scene(args.scene)
     rows = []
     for row in bench.run(scene, args.width, args.height, frames=args.frames,
@@ -202,7 +208,9 @@ def _bench(args) -> int:
         if args.json:
             print(json.dumps(row), flush=True)
     if not args.json:
-        print(f"{rows[0]['renderer']}, {args.width}x{args.height}; '*': on the Pareto front")
+        front = "" if args.no_reference else "; '*': on the Pareto front"
+        print(f"{rows[0]['renderer']}, {args.width}x{args.height}, median GPU ms of "
+              f"{args.frames} frames{front}; '{bench.NO_EFFECT}': renders what balanced renders")
         print(bench.table(rows))
     if args.plot:
         bench.plot(rows, args.plot)
