@@ -52,4 +52,6 @@ def test_this_driver_lists_its_devices_and_info_prints_them(capsys):
     out = capsys.readouterr().out
     with rawk.Renderer(1, 1) as r:
         renderer = r.ctx.info["GL_RENDERER"]
-    assert "0: " in out and renderer in out.split("GL_VENDOR")[0]
+    # EGL names the device as GL does, less the bus and CPU suffixes NVIDIA's GL_RENDERER adds
+    # ("NVIDIA H100 80GB HBM3" of "NVIDIA H100 80GB HBM3/PCIe/SSE2").
+    assert "0: " in out and renderer.split("/")[0] in out.split("GL_VENDOR")[0]

@@ -169,7 +169,12 @@ def test_albedo_equals_materials_and_textures(gl_ctx):
     expected = lerp_axis(lerp_axis(texels, 0), 1) * tint
     floor = frame.instance == 0
     assert floor.mean() > 0.8
-    assert np.abs(frame.albedo[floor] - expected[floor]).max() < 3e-3
+    # GL leaves the precision of the filter's weights to the implementation: with 8
+    # fractional bits (NVIDIA; Direct3D's minimum) each axis's weight may be 2^-8 off, times
+    # the step between the texels it blends; the albedo target itself rounds to 1e-3.
+    steps = np.abs(np.diff(texels, axis=0, append=texels[:1])).max() + np.abs(
+        np.diff(texels, axis=1, append=texels[:, :1])).max()
+    assert np.abs(frame.albedo[floor] - expected[floor]).max() < 2.0**-8 * steps * max(tint) + 1e-3
     ball = frame.instance == 1
     assert ball.sum() > 10
     assert np.abs(frame.albedo[ball] - (0.25, 0.5, 0.75)).max() < 1e-3

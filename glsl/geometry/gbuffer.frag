@@ -3,8 +3,9 @@
 // material colours the resolve pass needs (albedo for ambient + diffuse, specular colour),
 // and the material id (geometry.py MATERIAL_ID) for passes that select pixels by material.
 // ---------------------------------------------------------------------------------------
+#include "depth.glsl"
+
 uniform float u_material;     // material id, exact in the fp16 target
-uniform float u_orthographic; // 1: orthographic camera (gl_FragCoord.w is 1)
 uniform sampler2D s_albedo;   // sRGB8_ALPHA8: the hardware decodes to linear
 
 in vec3 v_position;
@@ -48,8 +49,6 @@ void main() {
 #if IDS
     o_instance = v_instance;
 #endif
-    // 1/w from the rasteriser is the view depth of a perspective projection, exact to fp32;
-    // interpolating -v_position.z over a kilometre-wide triangle is off by ~2e-4. An
-    // orthographic w is 1, and -v_position.z is linear in screen space there: exact too.
-    o_depth = u_orthographic > 0.5 ? -v_position.z : 1.0 / gl_FragCoord.w;
+    // The pixel centre's ray against the triangle's plane, not an interpolated value.
+    o_depth = surface_depth(v_position);
 }

@@ -163,7 +163,8 @@ class GeometryStage(Stage):
                 prog = programs[variant] = io.programs.get(
                     "geometry/gbuffer.vert", "geometry/gbuffer.frag",
                     defines={"TEXTURED": variant[0], "VERTEX_COLOR": variant[1], "IDS": ids})
-                io.uniforms(prog, u_proj=view.proj, s_albedo=0, **view.view_uniforms())
+                io.uniforms(prog, u_proj=view.proj, s_albedo=0, u_viewport=(view.width, view.height),
+                            **view.view_uniforms())
                 materials[prog.glo] = None
             if batch.mesh.closed and outside[batch.first:batch.first + batch.count].all():
                 ctx.enable(moderngl.CULL_FACE)
