@@ -5,22 +5,27 @@ the package).
 """
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 from conftest import lum
 from PIL import Image
 
 import rawk
+from rawk import meshes
 from rawk.errors import SceneError
-from rawk.meshes import Part, primitive
+from rawk.meshes import Part, load_mesh_file, primitive
 
 MODELS = Path("/usr/share/assimp/models")
 ENGINE = "glTF2/2CylinderEngine-glTF-Binary/2CylinderEngine.glb"
 BOX = "glTF2/BoxTextured-glTF/BoxTextured.gltf"
 WUSON_PLY = "PLY/Wuson.ply"
 SPIDER = "OBJ/spider.obj"
+STL = "STL/Wuson.stl"
 W, H = 64, 48
 
 
@@ -281,3 +286,87 @@ def test_scene_file_material_overrides_the_models(render):
     assert r > 5 * g and r > 5 * b
     red, green, blue = frame.color[hit].astype(float).mean(axis=0)
     assert red > 2 * green and red > 2 * blue
+
+
+# --------------------------------------------------------------------------- no normals
+
+
+def icosphere_ply(path: Path, subdivisions: int = 5) -> Path:
+    """A unit icosphere (subdivisions 5: 20,480 triangles) as a PLY without normals."""
+    sphere = trimesh.creation.icosphere(subdivisions=subdivisions)
+    trimesh.Trimesh(sphere.vertices, sphere.faces, process=False).export(
+        path, include_attributes=False)
+    assert b"property float nx" not in path.read_bytes()[:1000]
+    return path
+
+
+def angle_to_radial(geometry) -> np.ndarray:
+    """Degrees between each vertex normal and the direction from the origin to the vertex."""
+    radial = geometry.positions / np.linalg.norm(geometry.positions, axis=1, keepdims=True)
+    cosine = np.sum(radial * geometry.normals, axis=1)
+    return np.degrees(np.arccos(np.clip(cosine, -1.0, 1.0)))
+
+
+@pytest.mark.parametrize("source", ["assimp-stl", "generated-ply"])
+def test_model_without_normals_renders_with_nothing_on_stderr(tmp_path, source):
+    """trimesh computes missing normals with scipy, which rawk does not install: asking it
+    printed a traceback (and took minutes on large models)."""
+    path = model(STL) if source == "assimp-stl" else icosphere_ply(tmp_path / "sphere.ply")
+    out = tmp_path / "x.png"
+    proc = subprocess.run([sys.executable, "-m", "rawk", "render", str(path), "-o", str(out),
+                           "--width", str(W), "--height", str(H)], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stderr == ""
+    image = np.asarray(Image.open(out).convert("RGB"), dtype=np.float64)
+    lit = np.abs(image - image[0, 0]).max(axis=2) > 8       # differs from the background
+    assert 0.03 < lit.mean() < 0.95
+
+
+def test_missing_normals_are_never_asked_of_trimesh(tmp_path, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise AssertionError("trimesh was asked to compute vertex normals")
+
+    box = trimesh.creation.box()
+    files = [icosphere_ply(tmp_path / "sphere.ply", 2), tmp_path / "box.stl",
+             tmp_path / "box.obj", tmp_path / "box.glb"]
+    for path in files[1:]:
+        options = {} if path.suffix == ".stl" else {"include_normals": False}
+        trimesh.Trimesh(box.vertices, box.faces, process=False).export(path, **options)
+    monkeypatch.setattr(trimesh.geometry, "weighted_vertex_normals", refuse)
+    for path in files:
+        (part,) = load_mesh_file(path)
+        geometry = part.geometry
+        assert np.isfinite(geometry.normals).all(), path.name
+        np.testing.assert_allclose(np.linalg.norm(geometry.normals, axis=1), 1.0, atol=1e-6)
+    # The icosphere shares its vertices: normals are smooth (area-weighted), not per face.
+    (sphere,) = load_mesh_file(files[0])
+    assert angle_to_radial(sphere.geometry).max() < 2.0       # face normals: up to 11°
+
+
+def test_a_files_own_normals_are_kept(tmp_path):
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    tilted = sphere.vertices + [0.0, 0.5, 0.0]                  # not the geometric normals
+    path = tmp_path / "tilted.glb"
+    trimesh.Trimesh(sphere.vertices, sphere.faces, vertex_normals=tilted,
+                    process=False).export(path)
+    (part,) = load_mesh_file(path)
+    expected = tilted / np.linalg.norm(tilted, axis=1, keepdims=True)
+    order = np.lexsort(np.round(part.geometry.positions, 5).T)
+    reference = np.lexsort(np.round(sphere.vertices, 5).T)
+    np.testing.assert_allclose(part.geometry.normals[order], expected[reference], atol=1e-6)
+
+
+def test_face_coloured_mesh_without_normals_stays_smooth(tmp_path):
+    """Face colours give every triangle its own corners; the normals are still those of the
+    shared vertices, so a sphere is not faceted."""
+    sphere = trimesh.creation.icosphere(subdivisions=3)
+    mesh = trimesh.Trimesh(sphere.vertices, sphere.faces, process=False)
+    mesh.visual.face_colors = np.tile([200, 40, 40, 255], (len(sphere.faces), 1))
+    path = tmp_path / "faces.ply"
+    mesh.export(path, include_attributes=False)
+    (part,) = load_mesh_file(path)
+    geometry = part.geometry
+    assert len(geometry.positions) == 3 * len(sphere.faces)    # corners split for the colours
+    assert geometry.colors is not None
+    assert angle_to_radial(geometry).max() < 2.0
+    flat = meshes.Geometry.from_arrays(geometry.positions, geometry.indices)
+    assert angle_to_radial(flat).max() > 5.0                     # what per-face normals give
