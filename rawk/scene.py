@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 import numpy as np
 import trimesh
 from PIL import Image
+from pyrr import matrix33, matrix44
 
 from rawk import meshes
 from rawk.errors import SceneError, SettingsError
@@ -285,11 +286,10 @@ def euler_matrix(degrees_xyz=(0.0, 0.0, 0.0)) -> np.ndarray:
         rx, ry, rz = np.radians(_vector(3)(degrees_xyz))
     except _Invalid as e:
         raise FieldError("euler_matrix", "degrees_xyz", e.what, e.suffix) from None
-    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
-    x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return z @ y @ x
+    # pyrr's matrix33 rotations (radians) act on column vectors, as rawk's matrices do.
+    return (matrix33.create_from_z_rotation(rz, dtype=np.float64)
+            @ matrix33.create_from_y_rotation(ry, dtype=np.float64)
+            @ matrix33.create_from_x_rotation(rx, dtype=np.float64))
 
 
 def transform_matrix(translation=(0.0, 0.0, 0.0), rotation=(0.0, 0.0, 0.0),
@@ -355,16 +355,9 @@ class Camera(Versioned):
 
     def view_matrix(self) -> np.ndarray:
         """World → view (OpenGL look-at; the camera looks down −z)."""
-        eye = np.asarray(self.position)
-        f = np.subtract(self.target, eye)
-        f /= np.linalg.norm(f)
-        s = np.cross(f, self.up)
-        s /= np.linalg.norm(s)
-        u = np.cross(s, f)
-        m = np.eye(4)
-        m[0, :3], m[1, :3], m[2, :3] = s, u, -f
-        m[:3, 3] = -m[:3, :3] @ eye
-        return m
+        # pyrr's matrix44 is laid out for row vectors (v @ M): transposed for M @ v.
+        return np.ascontiguousarray(matrix44.create_look_at(
+            self.position, self.target, self.up, dtype=np.float64).T)
 
     def projection_matrix(self, aspect: float) -> np.ndarray:
         """View → clip (OpenGL perspective, depth mapped to [−1, 1]); aspect = width/height."""
@@ -372,14 +365,9 @@ class Camera(Versioned):
             aspect = _positive(aspect)
         except _Invalid as e:
             raise FieldError("Camera.projection_matrix", "aspect", e.what) from None
-        f = 1.0 / math.tan(math.radians(self.fov_y) / 2.0)
-        n, fa = self.near, self.far
-        return np.array([
-            [f / aspect, 0.0, 0.0, 0.0],
-            [0.0, f, 0.0, 0.0],
-            [0.0, 0.0, (fa + n) / (n - fa), 2.0 * fa * n / (n - fa)],
-            [0.0, 0.0, -1.0, 0.0],
-        ])
+        # fov_y in degrees, as pyrr takes it; transposed from pyrr's row-vector layout.
+        return np.ascontiguousarray(matrix44.create_perspective_projection(
+            self.fov_y, aspect, self.near, self.far, dtype=np.float64).T)
 
 
 # --------------------------------------------------------------------------- material
