@@ -166,7 +166,7 @@ def test_camera_matrices_equal_the_hand_written_look_at_and_perspective():
              ((1e3, -2e3, 5e2), (0, 0, 0), (0, 0, 1), 179.0, 10.0, 1e6, 3.0),
              # pyrr goes through the near plane's half-height: exact while that is a normal
              # float64 (near above ~1e-292; float32 vertices end far above that)
-             ((0, 0, 1e-299), (0, 0, 0), (0, 1, 0), 60.0, 1e-300, 1e-299, 1.5)]
+             ((0, 0, 1), (0, 0, 0), (0, 1, 0), 60.0, 1e-300, 1e-299, 1.5)]
     for _ in range(200):
         eye = rng.normal(size=3) * 10 ** rng.uniform(-1, 3)
         target = eye + rng.normal(size=3) * 10 ** rng.uniform(-1, 2)
@@ -176,12 +176,13 @@ def test_camera_matrices_equal_the_hand_written_look_at_and_perspective():
     for eye, target, up, fov, near, far, aspect in cases:
         camera = Camera(position=eye, target=target, up=up, fov_y=fov, near=near, far=far)
         view = camera.view_matrix()
-        assert view.dtype == np.float64 and view.flags.c_contiguous
+        assert view.dtype == np.float64 and view.flags.c_contiguous and np.isfinite(view).all()
         scale = max(1.0, float(np.abs(eye).max()))
         np.testing.assert_allclose(view, hand_view(camera.position, camera.target, camera.up),
                                    rtol=1e-12, atol=1e-12 * scale)
         projection = camera.projection_matrix(aspect)
         assert projection.dtype == np.float64 and projection.flags.c_contiguous
+        assert np.isfinite(projection).all()
         np.testing.assert_allclose(projection, hand_projection(fov, aspect, near, far),
                                    rtol=1e-12, atol=1e-12 * max(1.0, near))
 
