@@ -115,8 +115,8 @@ class Geometry:
                                            ("colors", colors, (3, 4)))}
 
         # Keep triangles whose corners are finite and that have area at float32 precision.
-        finite = np.isfinite(pos).all(axis=1)
         xyz = _rows(pos)
+        finite = np.isfinite(xyz[0]) & np.isfinite(xyz[1]) & np.isfinite(xyz[2])
         corner = np.array(idx.T, dtype=np.intp)
         c0, c1, c2 = (_at(xyz, i) for i in corner)
         with np.errstate(invalid="ignore", over="ignore"):
@@ -183,7 +183,8 @@ class Geometry:
         d["indices"] = _frozen(idx.astype(np.uint32))
         d["uid"] = next(_uids)
         d["name"] = str(name)
-        d["bounds"] = _frozen(np.array([pos.min(axis=0), pos.max(axis=0)], dtype=np.float64))
+        d["bounds"] = _frozen(np.array([[c.min() for c in pos.T], [c.max() for c in pos.T]],
+                                       dtype=np.float64))
         return g
 
 
@@ -221,11 +222,11 @@ def _summed(corner: np.ndarray, face: Rows, m: int) -> Rows:
 def _is_closed(positions: np.ndarray, indices: np.ndarray) -> bool:
     # Merge vertices that coincide to 1e-6 of the mesh's size (a UV sphere's seam is
     # sin(2 pi) ~ 1e-16 off, not 0): 20 bits a coordinate, one int64 key a vertex.
-    pos = positions.astype(np.float64)
-    lo = pos.min(axis=0)
-    step = 1e-6 * max(float((pos.max(axis=0) - lo).max()), 1e-30)
-    q = np.round((pos - lo) / step).astype(np.int64)
-    merged, ids = np.unique((q[:, 0] << 42) | (q[:, 1] << 21) | q[:, 2], return_inverse=True)
+    xyz = _rows(positions)
+    lo = [c.min() for c in xyz]
+    step = 1e-6 * max(max(c.max() - low for c, low in zip(xyz, lo)), 1e-30)
+    qx, qy, qz = (np.round((c - low) / step).astype(np.int64) for c, low in zip(xyz, lo))
+    merged, ids = np.unique((qx << 42) | (qy << 21) | qz, return_inverse=True)
     indices = np.array(indices.T, dtype=np.intp)                   # (3, M): corner k of each
     corner = ids.reshape(-1)[indices]
     if ((corner[0] == corner[1]) | (corner[1] == corner[2]) | (corner[2] == corner[0])).any():
@@ -240,7 +241,6 @@ def _is_closed(positions: np.ndarray, indices: np.ndarray) -> bool:
     if not np.array_equal(rising, falling) or (rising[1:] == rising[:-1]).any():
         return False
     # Wound outwards, not inside-out: the signed volume of every connected piece is > 0.
-    xyz = _rows(positions)
     c0, c1, c2 = (_at(xyz, i) for i in indices)
     volumes = _dot(c0, _cross(c1, c2))
     piece = _components(n, a[up], b[up])[corner[0]]
