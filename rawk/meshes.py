@@ -366,7 +366,8 @@ def _file_normals(mesh: trimesh.Trimesh) -> np.ndarray | None:
     without them makes trimesh compute them with scipy, which rawk does not depend on:
     without scipy it prints a traceback and falls back to a loop that grows quadratically
     (20 k triangles 3.4 s, 82 k 49 s). Geometry.from_arrays computes area-weighted normals
-    with numpy instead, faster than trimesh with scipy (1.3 M triangles: 0.39 s vs 1.15 s).
+    with numpy instead, faster than trimesh even with scipy (1.3 M triangles: 0.36 s vs
+    1.7 s), so rawk needs no scipy.
     """
     # The cache's own dict: asking the cache itself would hash the arrays first (0.15 s at
     # 1.3 M triangles) to see that the unprocessed mesh has not changed.
