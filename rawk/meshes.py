@@ -369,12 +369,11 @@ def _file_normals(mesh: trimesh.Trimesh) -> np.ndarray | None:
     with numpy instead, faster than trimesh even with scipy (1.3 M triangles: 0.36 s vs
     1.7 s), so rawk needs no scipy.
     """
-    # The cache's own dict: asking the cache itself would hash the arrays first (0.15 s at
-    # 1.3 M triangles) to see that the unprocessed mesh has not changed.
-    normals = mesh._cache.cache.get("vertex_normals")
-    if normals is None or np.shape(normals) != np.shape(mesh.vertices):
+    # "in" first hashes the arrays (0.15 s at 1.3 M triangles) to drop normals that an
+    # in-memory mesh's later edits made stale.
+    if "vertex_normals" not in mesh._cache:
         return None
-    return np.asarray(normals)
+    return np.asarray(mesh.vertex_normals)
 
 
 def _vertex_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:

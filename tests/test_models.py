@@ -370,3 +370,13 @@ def test_face_coloured_mesh_without_normals_stays_smooth(tmp_path):
     assert angle_to_radial(geometry).max() < 2.0
     flat = meshes.Geometry.from_arrays(geometry.positions, geometry.indices)
     assert angle_to_radial(flat).max() > 5.0                     # what per-face normals give
+
+
+def test_normals_an_in_memory_mesh_made_stale_are_recomputed():
+    sphere = trimesh.creation.icosphere(subdivisions=2)
+    before = np.array(sphere.vertex_normals)                  # trimesh caches these
+    sphere.vertices = sphere.vertices * [1.0, 3.0, 1.0]        # now an ellipsoid
+    (part,) = meshes.parts_from_trimesh(sphere)
+    fresh = meshes.Geometry.from_arrays(sphere.vertices, sphere.faces)
+    np.testing.assert_allclose(part.geometry.normals, fresh.normals, atol=1e-6)
+    assert np.abs(part.geometry.normals - before).max() > 0.3
