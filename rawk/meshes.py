@@ -360,7 +360,7 @@ class _Resolver(trimesh.resolvers.FilePathResolver):
 
 
 def _file_normals(mesh: trimesh.Trimesh) -> np.ndarray | None:
-    """The vertex normals the file gave, or None.
+    """The vertex normals the file gave (or trimesh already holds), or None.
 
     trimesh keeps a file's normals in its cache; asking ``mesh.vertex_normals`` for a mesh
     without them makes trimesh compute them with scipy, which rawk does not depend on:
