@@ -374,7 +374,8 @@ def test_face_coloured_mesh_without_normals_stays_smooth(tmp_path):
 
 def test_normals_an_in_memory_mesh_made_stale_are_recomputed():
     sphere = trimesh.creation.icosphere(subdivisions=2)
-    before = np.array(sphere.vertex_normals)                  # trimesh caches these
+    before = sphere.vertices / np.linalg.norm(sphere.vertices, axis=1, keepdims=True)
+    sphere.vertex_normals = before                             # trimesh caches these
     sphere.vertices = sphere.vertices * [1.0, 3.0, 1.0]        # now an ellipsoid
     (part,) = meshes.parts_from_trimesh(sphere)
     fresh = meshes.Geometry.from_arrays(sphere.vertices, sphere.faces)
