@@ -20,6 +20,7 @@ from typing import Any, ClassVar
 import numpy as np
 import trimesh
 from PIL import Image
+from pyrr import matrix33, matrix44
 
 from rawk import meshes
 from rawk.errors import SceneError, SettingsError
@@ -358,11 +359,10 @@ def euler_matrix(degrees_xyz=(0.0, 0.0, 0.0)) -> np.ndarray:
         rx, ry, rz = np.radians(_vector(3)(degrees_xyz))
     except _Invalid as e:
         raise FieldError("euler_matrix", "degrees_xyz", e.what, e.suffix) from None
-    cx, sx, cy, sy, cz, sz = np.cos(rx), np.sin(rx), np.cos(ry), np.sin(ry), np.cos(rz), np.sin(rz)
-    x = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
-    y = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
-    z = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
-    return z @ y @ x
+    # pyrr's matrix33 rotations (radians) act on column vectors, as rawk's matrices do.
+    return (matrix33.create_from_z_rotation(rz, dtype=np.float64)
+            @ matrix33.create_from_y_rotation(ry, dtype=np.float64)
+            @ matrix33.create_from_x_rotation(rx, dtype=np.float64))
 
 
 def _scale(value: Any) -> Vec3:
@@ -567,16 +567,9 @@ class Camera(Versioned):
 
     def view_matrix(self) -> np.ndarray:
         """World → view (OpenGL look-at; the camera looks down −z)."""
-        eye = np.asarray(self.position)
-        f = np.subtract(self.target, eye)
-        f /= np.linalg.norm(f)
-        s = np.cross(f, self.up)
-        s /= np.linalg.norm(s)
-        u = np.cross(s, f)
-        m = np.eye(4)
-        m[0, :3], m[1, :3], m[2, :3] = s, u, -f
-        m[:3, 3] = -m[:3, :3] @ eye
-        return m
+        # pyrr's matrix44 is laid out for row vectors (v @ M): transposed for M @ v.
+        return np.ascontiguousarray(matrix44.create_look_at(
+            self.position, self.target, self.up, dtype=np.float64).T)
 
     def cam_to_world(self, convention: str = "opencv") -> np.ndarray:
         """The rigid 4×4 camera-to-world pose, camera axes as ``convention`` names them."""
@@ -605,34 +598,26 @@ class Camera(Versioned):
             aspect = _positive(aspect)
         except _Invalid as e:
             raise FieldError("Camera.projection_matrix", "aspect", e.what) from None
-        n, fa = self.near, self.far
+        n, f = self.near, self.far
+        # pyrr lays out its matrices for row vectors (v @ M): each is transposed for M @ v.
         if self.projection == "orthographic":
-            h = self.view_height
-            return np.array([
-                [2.0 / (h * aspect), 0.0, 0.0, 0.0],
-                [0.0, 2.0 / h, 0.0, 0.0],
-                [0.0, 0.0, 2.0 / (n - fa), (fa + n) / (n - fa)],
-                [0.0, 0.0, 0.0, 1.0],
-            ])
-        if self.K is None:
-            fx = fy = 1.0 / math.tan(math.radians(self.fov_y) / 2.0)
-            fx /= aspect
-            ox = oy = 0.0
+            half_h = self.view_height / 2.0
+            m = matrix44.create_orthogonal_projection(-half_h * aspect, half_h * aspect, -half_h,
+                                                      half_h, n, f, dtype=np.float64)
+        elif self.K is None:
+            m = matrix44.create_perspective_projection(self.fov_y, aspect, n, f, dtype=np.float64)
         else:
             if size is None:
                 raise FieldError("Camera.projection_matrix", "size",
                                  "expected the image (width, height): K is in pixels")
             w, h = size
-            k = self.K
-            # Pixel u's centre is window x = u + 0.5; NDC x = 2 x / w − 1, NDC y = 1 − 2 y / h.
-            fx, fy = 2.0 * k[0, 0] / w, 2.0 * k[1, 1] / h
-            ox, oy = 1.0 - 2.0 * (k[0, 2] + 0.5) / w, 2.0 * (k[1, 2] + 0.5) / h - 1.0
-        return np.array([
-            [fx, 0.0, ox, 0.0],
-            [0.0, fy, oy, 0.0],
-            [0.0, 0.0, (fa + n) / (n - fa), 2.0 * fa * n / (n - fa)],
-            [0.0, 0.0, -1.0, 0.0],
-        ])
+            (fx, _, cx), (_, fy, cy), _ = self.K
+            # The near plane's edges: pixel u's centre is window x = u + 0.5, so the image's
+            # left edge lies cx + 0.5 pixels left of the principal point (OpenCV's pixels).
+            m = matrix44.create_perspective_projection_from_bounds(
+                -n * (cx + 0.5) / fx, n * (w - cx - 0.5) / fx,
+                -n * (h - cy - 0.5) / fy, n * (cy + 0.5) / fy, n, f, dtype=np.float64)
+        return np.ascontiguousarray(m.T)
 
     def metadata(self, width: int, height: int) -> dict[str, Any]:
         """What a dataset frame records of this camera (JSON-ready, conventions named)."""

@@ -69,7 +69,8 @@ assert first.color.shape == second.color.shape == (27, 48, 3)
 # The ball stood in the middle of the view: removed, the floor behind it shows; the lamp at
 # double intensity brightens the floor everywhere it reaches.
 assert first.color.std() > 5 and not np.array_equal(first.color, second.color)
-floor = np.isfinite(first.depth) & np.isfinite(second.depth) & (np.abs(first.depth - second.depth) < 1e-4)
+with np.errstate(invalid="ignore"):      # inf - inf where both missed
+    floor = np.isfinite(first.depth) & np.isfinite(second.depth) & (np.abs(first.depth - second.depth) < 1e-4)
 assert floor.sum() > 200
 assert (second.hdr[floor].sum(axis=-1) >= first.hdr[floor].sum(axis=-1) - 1e-6).all()
 assert (second.hdr[floor].sum() > 1.5 * first.hdr[floor].sum())
