@@ -19,6 +19,26 @@ def _positive(text: str) -> int:
     return value
 
 
+def _size(text: str) -> str:
+    # Checked in main, after parsing: a bad size is a settings error (one line, exit 3),
+    # not argparse's usage message (exit 2, the scene code).
+    return text
+
+
+def _check_sizes(args) -> None:
+    for name in ("width", "height"):
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        try:
+            number = int(value)
+        except (TypeError, ValueError):
+            number = 0
+        if number < 1:
+            raise SettingsError(f"--{name}: expected a positive integer, got {value}")
+        setattr(args, name, number)
+
+
 def _gpus(text: str) -> list[int]:
     try:
         values = [int(t) for t in text.split(",")]
@@ -32,14 +52,15 @@ def _gpus(text: str) -> list[int]:
 def _scene_arguments(p: argparse.ArgumentParser) -> None:
     """What ``render`` and ``view`` share: the scene, the image size and the settings."""
     p.add_argument("scene", nargs="?", help="scene JSON or a model file (default: the RawK demo)")
-    p.add_argument("--width", type=int, default=1280)
-    p.add_argument("--height", type=int, default=720)
+    p.add_argument("--width", type=_size, default=1280)
+    p.add_argument("--height", type=_size, default=720)
     p.add_argument("--preset", help="fast | balanced | reference")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting (repeatable); see the README's settings table")
 
 
 def _parser() -> argparse.ArgumentParser:
+    from .bench import FRAMES, WARMUP
     p = argparse.ArgumentParser(prog="rawk", description="Light pre-pass deferred lighting, "
                                 "ellipsoidal shadows and screen-space skin (RawK) for Python.")
     p.add_argument("--version", action="version", version=f"rawk {__version__}")
@@ -86,11 +107,14 @@ def _parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="GPU time per stage and error against the exact reference, "
                        "for the presets and one-knob sweeps")
     b.add_argument("scene", nargs="?", help="scene JSON or a model file (default: the RawK demo)")
-    b.add_argument("--width", type=_positive, default=320)
-    b.add_argument("--height", type=_positive, default=180)
-    b.add_argument("--frames", type=_positive, default=5, help="timed frames per configuration")
+    b.add_argument("--width", type=_size, default=320)
+    b.add_argument("--height", type=_size, default=180)
+    b.add_argument("--frames", type=_positive, default=FRAMES,
+                   help=f"timed frames per configuration, after {WARMUP} untimed; GPU ms are "
+                   "their median (default %(default)s)")
     b.add_argument("--json", action="store_true", help="one JSON line per configuration")
-    b.add_argument("--plot", metavar="PNG", help="error against time, the Pareto front marked (matplotlib)")
+    b.add_argument("--plot", metavar="PNG", help="error against time, the Pareto front marked; "
+                   "with --no-reference, time per configuration (needs matplotlib)")
     b.add_argument("--no-reference", action="store_true", help="times only, no error columns")
     b.add_argument("--gpu", type=int, help="EGL device index")
 
@@ -112,8 +136,8 @@ def _parser() -> argparse.ArgumentParser:
     j.add_argument("--ray", nargs="?", const=True, metavar="ADDRESS",
                    help="render on Ray actors: a local Ray instance, or the cluster at ADDRESS "
                    "(put --ray after JOBS, or write --ray=ADDRESS)")
-    j.add_argument("--width", type=_positive, default=1280, help="frame width of jobs that give none")
-    j.add_argument("--height", type=_positive, default=720, help="frame height of jobs that give none")
+    j.add_argument("--width", type=_size, default=1280, help="frame width of jobs that give none")
+    j.add_argument("--height", type=_size, default=720, help="frame height of jobs that give none")
     j.add_argument("--preset", help="fast | balanced | reference (under each job's settings)")
     j.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting for every job (repeatable; a job's own settings win)")
@@ -198,6 +222,8 @@ def _bench(args) -> int:
     import sys
 
     from . import bench
+    if args.plot:                 # before the scene and the minutes of rendering
+        bench.require_plot(args.plot)
     scene = _load_scene(args.scene)
     rows = []
     for row in bench.run(scene, args.width, args.height, frames=args.frames,
@@ -206,7 +232,9 @@ def _bench(args) -> int:
         if args.json:
             print(json.dumps(row), flush=True)
     if not args.json:
-        print(f"{rows[0]['renderer']}, {args.width}x{args.height}; '*': on the Pareto front")
+        front = "" if args.no_reference else "; '*': on the Pareto front"
+        print(f"{rows[0]['renderer']}, {args.width}x{args.height}, median GPU ms of "
+              f"{args.frames} frames{front}; '{bench.NO_EFFECT}': renders what balanced renders")
         print(bench.table(rows))
     if args.plot:
         bench.plot(rows, args.plot)
@@ -273,6 +301,7 @@ def _info(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
+        _check_sizes(args)
         return {"render": _render, "view": _view, "bench": _bench, "batch": _batch,
                 "info": _info}[args.command](args)
     except (RawkError, OSError) as e:

@@ -4,10 +4,10 @@
 // and the material id (geometry.py MATERIAL_ID) for passes that select pixels by material,
 // in the layout of include/gbuffer.glsl (setting `gbuffer`).
 // ---------------------------------------------------------------------------------------
+#include "depth.glsl"
 #include "gbuffer.glsl"
 
 uniform float u_material;     // material id, exact in either layout
-uniform float u_orthographic; // 1: orthographic camera (gl_FragCoord.w is 1)
 uniform sampler2D s_texture;  // the material's sRGB8_ALPHA8 texture: the hardware decodes to linear
 
 in vec3 v_position;
@@ -49,8 +49,6 @@ void main() {
 #if IDS
     o_instance = v_instance;
 #endif
-    // 1/w from the rasteriser is the view depth of a perspective projection, exact to fp32;
-    // interpolating -v_position.z over a kilometre-wide triangle is off by ~2e-4. An
-    // orthographic w is 1, and -v_position.z is linear in screen space there: exact too.
-    o_depth = u_orthographic > 0.5 ? -v_position.z : 1.0 / gl_FragCoord.w;
+    // The pixel centre's ray against the triangle's plane, not an interpolated value.
+    o_depth = surface_depth(v_position);
 }
