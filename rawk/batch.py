@@ -33,9 +33,12 @@ from __future__ import annotations
 import difflib
 import hashlib
 import json
+import math
 import multiprocessing
 import os
+import threading
 import time
+import warnings
 from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -45,11 +48,14 @@ from typing import Any, NoReturn
 
 from tqdm import tqdm
 
-from .errors import ContextError, RawkError, SceneError, SettingsError, install_hint
+from .errors import ContextError, RawkError, RawkWarning, SceneError, SettingsError, install_hint
 from .devices import Choice, egl_device_for
-from .outputs import DEPTH_PNG_SCALE, FILE_TYPES, for_file, write_all
+from .outputs import DEPTH_PNG_SCALE, FILE_TYPES, encode, for_file
+from .paths import (OutputPlan, check_text, confined, file_digest, read_regular,
+                    remove_stale_temporaries, show, write_real)
 from .renderer import OUTPUTS as FRAME_OUTPUTS, Frame, Renderer
-from .scene import CAMERA_KEYS, Camera, FieldError, Scene, _JsonObject, camera_from_spec
+from .scene import (_MAX_SCENE_FILE_BYTES, CAMERA_KEYS, Camera, FieldError, Scene, _JsonObject,
+                    camera_from_spec)
 from .settings import Settings, validate_overrides
 
 __all__ = ["MANIFEST", "FrameResult", "Job", "read_jobs", "render_many"]
@@ -84,6 +90,14 @@ JOB_KEYS = {
 # A frame whose worker died this often fails the batch: the frame itself may be the killer.
 MAX_ATTEMPTS = 3
 _MAX_LISTED = 20   # invalid lines listed in one error
+# A job's width and height: larger is refused when the jobs are read, not when the frame is
+# reached (GPUs' GL_MAX_VIEWPORT_DIMS is at most 32768).
+MAX_SIZE = 32768
+# Jobs files are read whole: 100,000 lines of a few hundred bytes are ~30 MiB.
+MAX_JOBS_FILE_BYTES = 512 * 2**20
+# A local worker that sends no heartbeat for this long is stopped or hung: it is killed and
+# its frames go to the other workers. Heartbeats come every WORKER_TIMEOUT / 10 s or faster.
+WORKER_TIMEOUT = 60.0
 
 
 @dataclass(frozen=True)
@@ -100,6 +114,8 @@ class Job:
     width: int
     height: int
     key: str                    # hash of the line, the scene file and the effective settings
+    files: dict[str, str] = field(default_factory=dict)   # output key -> its real path
+    root: str | None = None     # the folder every file the scene names must be in
 
 
 @dataclass
@@ -117,6 +133,7 @@ class FrameResult:
     frame: Frame | None = None  # only when render_many has no output folder
     egl_device: dict[str, Any] = field(default_factory=dict)   # devices.Choice.as_dict()
     meta: dict[str, Any] = field(default_factory=dict)   # Frame.meta: camera, instance/label tables
+    sums: dict[str, tuple[int, str]] = field(default_factory=dict)   # rel path -> (size, sha256)
 
 
 # --------------------------------------------------------------------------- reading jobs
@@ -142,10 +159,10 @@ def _digest(*parts: Any) -> str:
     return hashlib.sha256("\n".join(map(_canonical, parts)).encode()).hexdigest()[:32]
 
 
-def _load_scene(spec: str | dict, base_dir: str) -> Scene:
+def _load_scene(spec: str | dict, base_dir: str, root: str | Path | None = None) -> Scene:
     if isinstance(spec, str):
-        return Scene.load(spec)
-    return Scene.from_dict(spec, base_dir=base_dir, source="scene")
+        return Scene.load(spec, root=root)
+    return Scene.from_dict(spec, base_dir=base_dir, source="scene", root=root)
 
 
 def _camera(scene: Scene, overrides: Mapping[str, Any], width: int, height: int) -> Camera | None:
@@ -165,12 +182,18 @@ class _Reader:
     """Validates job entries, loading each distinct scene once; collects every error."""
 
     def __init__(self, settings: Settings, width: int, height: int, base_dir: Path,
-                 outputs: bool) -> None:
+                 out_dir: Path | None, root: str | Path | None = None) -> None:
         self.settings, self.width, self.height = settings, width, height
-        self.base_dir, self.want_outputs = base_dir, outputs
+        self.base_dir, self.want_outputs, self.root = base_dir, out_dir is not None, root
         self.scenes: dict[str, tuple[Scene | None, str]] = {}   # key -> (scene, file digest)
-        self.written: dict[str, str] = {}                       # output path -> where
+        self.plan = None if out_dir is None else OutputPlan(out_dir)
+        if self.plan is not None:   # the manifest is no job's to write, nor a folder of one
+            self.manifest = self.plan.add(MANIFEST, MANIFEST)
         self.errors: list[RawkError] = []
+        # Per distinct settings object of a line: (validated overrides, Settings); per
+        # (settings, scene): the effective settings. 100,000 lines share a handful.
+        self._settings: dict[str, tuple[dict, Settings]] = {}
+        self._effective: dict[tuple[str, str], dict] = {}
 
     def add(self, index: int, where: str, data: Any) -> Job | None:
         try:
@@ -193,9 +216,14 @@ class _Reader:
             _fail("missing required key 'scene' (a scene file or an inline scene)")
         width, height = (self.size(data, k, d) for k, d in
                          (("width", self.width), ("height", self.height)))
-        outputs = self.outputs(where, data)
-        overrides = validate_overrides(data.get("settings", {}), "settings")
-        settings = Settings(**{**self.settings.explicit, **overrides})
+        outputs, files = self.outputs(where, data)
+        raw_settings = data.get("settings", {})
+        settings_key = _canonical(raw_settings)
+        if settings_key not in self._settings:
+            overrides = validate_overrides(raw_settings, "settings")
+            self._settings[settings_key] = (overrides,
+                                            Settings(**{**self.settings.explicit, **overrides}))
+        settings = self._settings[settings_key][1]
         camera = data.get("camera", {})
         if not isinstance(camera, dict):
             _fail(f"camera: expected an object of camera fields, got {camera!r:.60}")
@@ -205,17 +233,21 @@ class _Reader:
                       f"{', '.join(CAMERA_KEYS)}")
 
         spec = data["scene"]
-        if isinstance(spec, (str, os.PathLike)):
-            spec = scene_key = str((self.base_dir / spec).resolve())
+        if isinstance(spec, str):
+            check_text(spec, "scene", SceneError)
+            full = os.path.join(self.base_dir, spec)
+            spec = scene_key = (os.path.realpath(full) if self.root is None
+                                else confined(full, self.root, "scene file", SceneError))
         elif isinstance(spec, dict):
             scene_key = "inline:" + _digest(spec)
         else:
             _fail(f"scene: expected a scene file name or an inline scene object, got {spec!r:.60}")
         if scene_key not in self.scenes:
             self.scenes[scene_key] = (None, "")   # a scene that fails is reported once
-            scene = _load_scene(spec, str(self.base_dir))
+            scene = _load_scene(spec, str(self.base_dir), self.root)
             # An edited scene file changes its jobs' keys (an inline scene is in the line).
-            digest = "" if scene_key != spec else hashlib.sha256(Path(spec).read_bytes()).hexdigest()
+            digest = "" if scene_key != spec else hashlib.sha256(
+                read_regular(spec, "scene file", _MAX_SCENE_FILE_BYTES, SceneError)).hexdigest()
             self.scenes[scene_key] = (scene, digest)
         scene, digest = self.scenes[scene_key]
         if scene is None:
@@ -224,24 +256,28 @@ class _Reader:
             _camera(scene, camera, width, height)
         except FieldError as e:
             _fail(f"camera.{e.field}{e.suffix}: {e.what}")
-        effective = settings.layered(scene.settings or {}).as_dict()
+        effective = self._effective.get((settings_key, scene_key))
+        if effective is None:
+            effective = _canonical(settings.layered(scene.settings or {}).as_dict())
+            self._effective[(settings_key, scene_key)] = effective
         line = {**data, "width": width, "height": height}
         return Job(index, where, spec, scene_key, str(self.base_dir), outputs, dict(camera),
-                   dict(settings.explicit), width, height, _digest(line, digest, effective))
+                   dict(settings.explicit), width, height, _digest(line, digest, effective), files,
+                   None if self.root is None else str(self.root))
 
     def size(self, data: dict, key: str, default: int) -> int:
         value = data.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            _fail(f"{key}: expected a positive integer, got {value!r:.40}")
+        if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_SIZE:
+            _fail(f"{key}: expected an integer in [1, {MAX_SIZE}], got {show(repr(value), 40)}")
         return value
 
-    def outputs(self, where: str, data: dict) -> dict[str, str]:
+    def outputs(self, where: str, data: dict) -> tuple[dict[str, str], dict[str, str]]:
         found = {k: data[k] for k in OUTPUTS if k in data}
         if not self.want_outputs:
             if found:
                 _fail(f"{', '.join(found)}: no output folder was given, so frames are returned, "
                       f"not written; leave out {', '.join(repr(k) for k in OUTPUTS)}")
-            return {}
+            return {}, {}
         if not found:
             listed = ", ".join(f"'{k}' ({' or '.join(t)})" for k, (_, t) in OUTPUTS.items())
             _fail(f"expected at least one output: {listed}")
@@ -249,45 +285,55 @@ class _Reader:
             suffixes = OUTPUTS[key][1]
             if not isinstance(rel, str) or PurePosixPath(rel).suffix.lower() not in suffixes:
                 _fail(f"{key}: expected a file name ending in {' or '.join(suffixes)}, "
-                      f"got {rel!r:.60}")
+                      f"got {show(repr(rel), 60)}")
+            check_text(rel, key, SceneError)
             path = PurePosixPath(rel)
-            if path.is_absolute() or ".." in path.parts or str(path) == MANIFEST:
-                _fail(f"{key}: expected a path inside the output folder (relative, no '..', "
-                      f"not {MANIFEST}), got {rel!r}")
-            if str(path) in self.written:
-                _fail(f"{key}: {rel} is also written by {self.written[str(path)]}")
-        for rel in found.values():
-            self.written[str(PurePosixPath(rel))] = where
-        return {k: str(PurePosixPath(v)) for k, v in found.items()}
+            if path.is_absolute() or ".." in path.parts:
+                _fail(f"{key}: expected a path inside the output folder (relative, no '..'), "
+                      f"got {show(repr(rel))}")
+        files = {}
+        for key, rel in found.items():
+            try:
+                files[key] = self.plan.add(rel, f"{where} ({key})")
+            except RawkError as e:   # the same file as, or the folder of, another output
+                raise SceneError(f"{key}: {e}") from None
+        return {k: str(PurePosixPath(v)) for k, v in found.items()}, files
 
 
 def _entries(source: str | Path | Iterable[Mapping]) -> tuple[list[tuple[str, Any]], Path | None]:
     """(where, parsed line) of every job, and the jobs file's folder (None for a list)."""
     if not isinstance(source, (str, Path)):
         return [(f"jobs[{i}]", data) for i, data in enumerate(source)], None
-    path = Path(source)
+    shown = show(source)
+    raw = read_regular(source, "jobs file", MAX_JOBS_FILE_BYTES, SceneError)
     try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except FileNotFoundError:
-        raise SceneError(f"{path}: no such jobs file") from None
+        text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        raise SceneError(f"{path}: expected UTF-8 JSON lines, found an invalid byte at offset "
-                         f"{e.start}") from None
+        line = raw.count(b"\n", 0, e.start) + 1
+        raise SceneError(f"{shown}:{line}: expected UTF-8 JSON lines, found an invalid byte at "
+                         f"offset {e.start}") from None
+    del raw
     entries = []
+    loads = json.JSONDecoder(object_pairs_hook=_JsonObject.from_pairs).decode
     for n, line in enumerate(text.splitlines(), 1):
         if not line.strip():
             continue
         try:
-            data = json.loads(line, object_pairs_hook=_JsonObject.from_pairs)
+            data = loads(line)
         except json.JSONDecodeError as e:
-            data = SceneError(f"{path}:{n}: invalid JSON: {e.msg} (column {e.colno})")
-        entries.append((f"{path}:{n}", data))
-    return entries, path.parent
+            data = SceneError(f"{shown}:{n}: invalid JSON: {e.msg} (column {e.colno})")
+        except RecursionError:
+            data = SceneError(f"{shown}:{n}: invalid JSON: nested too deeply")
+        except ValueError as e:   # an integer past Python's digit limit
+            data = SceneError(f"{shown}:{n}: invalid JSON: {show(e, 100)}")
+        entries.append((f"{shown}:{n}", data))
+    return entries, Path(source).parent
 
 
 def read_jobs(source: str | Path | Iterable[Mapping], *, width: int = 1280, height: int = 720,
               settings: Settings | Mapping[str, Any] | None = None,
-              base_dir: str | Path | None = None, outputs: bool = True) -> list[Job]:
+              base_dir: str | Path | None = None, outputs: bool | str | Path = True,
+              root: str | Path | None = None) -> list[Job]:
     """Validate every job of a jobs file (or a list of job dicts), loading each distinct
     scene once. Raises one SceneError / SettingsError (the first problem's type) listing
     every invalid line as ``file:line: what`` (``jobs[i]: what`` for a list).
@@ -297,8 +343,13 @@ def read_jobs(source: str | Path | Iterable[Mapping], *, width: int = 1280, heig
     directory); ``outputs``: False when frames are returned instead of written."""
     if not isinstance(settings, Settings):
         settings = Settings.from_dict(settings or {})
+    if root is not None and isinstance(source, (str, Path)):
+        source = confined(source, root, "jobs file", SceneError)
     entries, folder = _entries(source)
-    reader = _Reader(settings, width, height, Path(base_dir or folder or "."), outputs)
+    # ``outputs``: the output folder the jobs' paths are checked against (True: the working
+    # directory, as before an output folder is known), or False.
+    out_dir = None if outputs is False else Path("." if outputs is True else outputs)
+    reader = _Reader(settings, width, height, Path(base_dir or folder or "."), out_dir, root)
     jobs = []
     for where, data in entries:
         if isinstance(data, RawkError):
@@ -310,7 +361,9 @@ def read_jobs(source: str | Path | Iterable[Mapping], *, width: int = 1280, heig
         lines = [str(e) for e in reader.errors[:_MAX_LISTED]]
         if n > _MAX_LISTED:
             lines.append(f"... and {n - _MAX_LISTED} more invalid jobs")
-        raise _kind(first)("\n".join(lines))
+        error = _kind(first)("\n".join(lines))
+        error.lines = lines   # one message each (a message's own newlines are its text)
+        raise error
     return jobs
 
 
@@ -341,7 +394,7 @@ class _Session:
         try:
             scene = self.scenes.get(job.scene_key)
             if scene is None:
-                scene = self.scenes[job.scene_key] = _load_scene(job.scene, job.base_dir)
+                scene = self.scenes[job.scene_key] = _load_scene(job.scene, job.base_dir, job.root)
             key = _canonical(job.settings)
             if key not in self.settings:
                 self.settings[key] = Settings(**job.settings)
@@ -359,18 +412,23 @@ class _Session:
         job, t0 = self.pending.popleft()
         try:
             frame = self.renderer.result()
-            outputs = {}
+            outputs, sums = {}, {}
             if self.out_dir is not None:
                 outputs = {k: self.out_dir / rel for k, rel in job.outputs.items()}
-                write_all({path: for_file(OUTPUTS[k][0], path, getattr(frame, OUTPUTS[k][0]))
-                           for k, path in outputs.items()})
+                # To the paths checked when the jobs were read: a symbolic link put in since
+                # fails the write rather than leading it out of the output folder.
+                real = write_real({
+                    job.files[k]: encode(path, for_file(OUTPUTS[k][0], path,
+                                                        getattr(frame, OUTPUTS[k][0])))
+                    for k, path in outputs.items()})
+                sums = {job.outputs[k]: real[job.files[k]] for k in job.outputs}
         except (RawkError, OSError) as e:
             raise _located(e, job.where) from None
         stats = {**frame.stats, "ms": (time.perf_counter() - t0) * 1e3}
         return FrameResult(job.index, job.where, outputs, False, job.key, self.gl_renderer,
                            self.device, self.worker, stats,
                            frame if self.out_dir is None else None, self.choice.as_dict(),
-                           frame.meta)
+                           frame.meta, sums)
 
     def render(self, job: Job) -> FrameResult:
         self.submit(job)
@@ -398,14 +456,34 @@ def _in_process(jobs: list[Job], out_dir: Path | None, gpu: int | None) -> Itera
         session.close()
 
 
-def _worker_main(conn: Connection, out_dir: Path | None, gpu: int | None) -> None:
-    """A local worker process: jobs come in through ``conn``, results (or the error) go out."""
+_HEARTBEAT = "heartbeat"
+
+
+def _worker_main(conn: Connection, out_dir: Path | None, gpu: int | None,
+                 interval: float = 1.0) -> None:
+    """A local worker process: jobs come in through ``conn``, results (or the error) go out,
+    and a heartbeat every ``interval`` seconds from a thread of its own, so the parent can
+    tell a long frame from a stopped or hung process (which sends none)."""
+    lock, stop = threading.Lock(), threading.Event()
+
+    def send(message) -> None:
+        with lock:
+            conn.send(message)
+
+    def beat() -> None:
+        while not stop.wait(interval):
+            try:
+                send(_HEARTBEAT)
+            except (OSError, ValueError):
+                return
+
+    threading.Thread(target=beat, name="rawk-heartbeat", daemon=True).start()
     try:
         session = _Session(out_dir, gpu, f"pid {os.getpid()}")
         while True:
             # Finish the older frame once the next is drawing, or when no job is waiting.
             if len(session.pending) > 1 or (session.pending and not conn.poll()):
-                conn.send(session.finish())
+                send(session.finish())
                 continue
             job = conn.recv()
             if job is None:
@@ -414,8 +492,10 @@ def _worker_main(conn: Connection, out_dir: Path | None, gpu: int | None) -> Non
     except (EOFError, BrokenPipeError, KeyboardInterrupt):   # the parent went away or was interrupted
         pass
     except Exception as e:   # every failure goes to the parent, which raises it
-        conn.send(e if isinstance(e, RawkError)
-                  else RawkError(f"worker pid {os.getpid()}: {type(e).__name__}: {e}"))
+        send(e if isinstance(e, RawkError)
+             else RawkError(f"worker pid {os.getpid()}: {type(e).__name__}: {e}"))
+    finally:
+        stop.set()
 
 
 def _receive(p: "_Process") -> tuple[list[FrameResult | RawkError], bool]:
@@ -443,16 +523,20 @@ _LOCAL_DEPTH = 3
 
 
 def _local(jobs: list[Job], out_dir: Path | None, workers: int,
-           gpus: Sequence[int] | None) -> Iterator[FrameResult]:
+           gpus: Sequence[int] | None, timeout: float = WORKER_TIMEOUT) -> Iterator[FrameResult]:
     """Worker processes (spawned: a forked GL driver is not safe), jobs dealt out as each
-    reports back; a worker that dies is replaced and its frames go back to the queue."""
+    reports back; a worker that dies, or sends no heartbeat for ``timeout`` seconds (stopped,
+    hung) and is killed, is replaced and its frames go back to the queue."""
     mp = multiprocessing.get_context("spawn")
+    interval = min(1.0, timeout / 10)
+    seen: dict[int, float] = {}   # pid -> when it last sent anything
 
     def start(device: int | None) -> _Process:
         ours, theirs = mp.Pipe()
-        p = mp.Process(target=_worker_main, args=(theirs, out_dir, device), daemon=True)
+        p = mp.Process(target=_worker_main, args=(theirs, out_dir, device, interval), daemon=True)
         p.start()
         theirs.close()
+        seen[p.pid] = time.monotonic()
         return _Process(p, ours, device, {})
 
     queue, attempts = deque(jobs), Counter()
@@ -467,14 +551,28 @@ def _local(jobs: list[Job], out_dir: Path | None, workers: int,
                         p.conn.send(job)
                     except OSError:   # it died: its sentinel says so below
                         break
-            wait([p.conn for p in procs] + [p.process.sentinel for p in procs])
+            now = time.monotonic()
+            due = min(seen[p.process.pid] + timeout for p in procs)
+            wait([p.conn for p in procs] + [p.process.sentinel for p in procs],
+                 timeout=max(0.0, due - now) + 0.05)
             for p in list(procs):
                 results, alive = _receive(p)
+                now = time.monotonic()
+                if results:
+                    seen[p.process.pid] = now
                 for msg in results:
+                    if isinstance(msg, str):   # a heartbeat
+                        continue
                     if isinstance(msg, RawkError):
                         raise msg
                     del p.held[msg.index]
                     yield msg
+                if alive and now - seen[p.process.pid] > timeout:
+                    warnings.warn(f"worker pid {p.process.pid} sent no heartbeat for "
+                                  f"{timeout:g} s (stopped or hung): killed, its "
+                                  f"{len(p.held)} frame(s) go to another worker", RawkWarning)
+                    p.process.kill()
+                    alive = False
                 if alive:
                     continue
                 p.process.join()
@@ -496,7 +594,7 @@ def _local(jobs: list[Job], out_dir: Path | None, workers: int,
             except OSError:
                 pass
         for p in procs:
-            p.process.join(timeout=10)
+            p.process.join(timeout=min(10.0, timeout))
             if p.process.is_alive():
                 p.process.kill()
                 p.process.join()
@@ -569,39 +667,71 @@ def _ray(jobs: list[Job], out_dir: Path | None, workers: int | None,
 class _Manifest:
     """``DIR/manifest.jsonl``: a line per finished frame, appended only by the parent, each
     in one write() after the frame's files are in place; a crash leaves at most a torn
-    last line, which reading skips. The last entry naming a file says what it holds."""
+    last line. A line that cannot be read is reported (a warning with its number) and
+    skipped. The last entry naming a file says what it holds: its size and SHA-256, which a
+    re-run checks, so a file changed since is rendered again."""
 
-    def __init__(self, out_dir: Path) -> None:
+    def __init__(self, out_dir: Path, real: str | None = None) -> None:
         self.out_dir, self.path = out_dir, out_dir / MANIFEST
+        self.real = real or os.path.realpath(self.path)
         self.latest: dict[str, dict[str, Any]] = {}   # output path -> entry
         try:
-            text = self.path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            text = ""
-        for line in text.splitlines():
-            try:
-                entry = json.loads(line)
-                self.latest.update((rel, entry) for rel in entry["outputs"].values())
-            except (ValueError, KeyError, TypeError, AttributeError):
+            raw = read_regular(self.real, "manifest", MAX_JOBS_FILE_BYTES * 4)
+        except RawkError:
+            if os.path.lexists(self.real):
+                raise
+            raw = b""
+        lines = raw.split(b"\n")
+        bad = []
+        for n, line in enumerate(lines, 1):
+            if not line.strip():
                 continue
-        self.torn = bool(text) and not text.endswith("\n")
+            try:
+                entry = json.loads(line.decode("utf-8"))
+                outputs = entry["outputs"]
+                if not isinstance(entry.get("key"), str) or not isinstance(outputs, dict) \
+                        or not all(isinstance(r, str) for r in outputs.values()):
+                    raise TypeError
+                self.latest.update((rel, entry) for rel in outputs.values())
+            except (ValueError, KeyError, TypeError, AttributeError, RecursionError):
+                bad.append(n)
+        if bad:
+            more = f" (and {len(bad) - 5} more)" if len(bad) > 5 else ""
+            many = len(bad) > 1
+            warnings.warn(f"{show(self.path)}: line{'s' * many} {', '.join(map(str, bad[:5]))}"
+                          f"{more} could not be read and {'were' if many else 'was'} ignored "
+                          "(the frames they recorded are rendered again)", RawkWarning)
+        self.torn = bool(raw) and not raw.endswith(b"\n")
         self._file = None
 
     def finished(self, job: Job) -> dict[str, Any] | None:
-        """The entry of the run that wrote this job's files, if they exist and still hold it."""
+        """The entry of the run that wrote this job's files, if they still hold what it wrote
+        (size and SHA-256; entries from before sizes were recorded: the file exists)."""
         entries = [self.latest.get(rel) for rel in job.outputs.values()]
-        if all(e is not None and e.get("key") == job.key and (self.out_dir / rel).is_file()
-               for e, rel in zip(entries, job.outputs.values())):
-            return entries[0]
-        return None
+        for entry, (key, rel) in zip(entries, job.outputs.items()):
+            if entry is None or entry.get("key") != job.key:
+                return None
+            want = (entry.get("files") or {}).get(rel)
+            real = job.files.get(key) or str(self.out_dir / rel)
+            if want is None:
+                if not os.path.isfile(real):
+                    return None
+            elif not isinstance(want, dict) or file_digest(real) != (want.get("size"),
+                                                                     want.get("sha256")):
+                return None
+        return entries[0]
 
     def record(self, result: FrameResult, job: Job) -> None:
         if self._file is None:
             self.out_dir.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.path, "ab", buffering=0)
+            fd = os.open(self.real, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_NOFOLLOW
+                         | os.O_CLOEXEC, 0o666)
+            self._file = os.fdopen(fd, "ab", buffering=0)
             if self.torn:   # end the torn line so the next entry starts a line of its own
                 self._file.write(b"\n")
         entry = {"key": job.key, "job": job.where, "outputs": job.outputs,
+                 "files": {rel: {"size": size, "sha256": digest}
+                           for rel, (size, digest) in result.sums.items()},
                  "renderer": result.renderer, "device": result.device,
                  "egl_device": result.egl_device, "worker": result.worker,
                  **result.meta, "depth_png_scale": DEPTH_PNG_SCALE,
@@ -622,8 +752,9 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
                 workers: int | None = None, gpus: Sequence[int] | None = None,
                 ray: bool | str | None = None, width: int = 1280, height: int = 720,
                 settings: Settings | Mapping[str, Any] | None = None,
-                base_dir: str | Path | None = None,
-                progress: bool = False) -> Iterator[FrameResult]:
+                base_dir: str | Path | None = None, progress: bool = False,
+                root: str | Path | None = None,
+                worker_timeout: float | None = None) -> Iterator[FrameResult]:
     """Render every job; yields a FrameResult per frame (skipped ones first, then rendered
     ones as they finish). Every job is validated before this returns (see
     :func:`read_jobs`); rendering starts when the iterator is first advanced.
@@ -635,7 +766,10 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
     CUDA device indices (this process's numbering), each matched to its EGL device by
     :func:`rawk.devices.egl_device_for` (EGL device indices where no EGL device reports a
     CUDA one), worker i on ``gpus[i % len(gpus)]``. ``ray``: True to use the Ray
-    connection already made (or start a local one), or a cluster address."""
+    connection already made (or start a local one), or a cluster address. ``root``: every
+    file a job or its scene names must resolve (symlinks followed) inside this folder.
+    ``worker_timeout``: seconds without a heartbeat after which a local worker is killed
+    and its frames re-dealt (default WORKER_TIMEOUT)."""
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
                                 or workers < 1):
         raise RawkError(f"workers: expected a positive integer, got {workers!r}")
@@ -650,17 +784,24 @@ def render_many(jobs: str | Path | Iterable[Mapping | Job], out_dir: str | Path 
         jobs = list(jobs)
     if isinstance(jobs, (str, Path)) or not all(isinstance(j, Job) for j in jobs):
         jobs = read_jobs(jobs, width=width, height=height, settings=settings, base_dir=base_dir,
-                         outputs=out is not None)
-    manifest = None if out is None else _Manifest(out)
+                         outputs=False if out is None else out, root=root)
+    timeout = WORKER_TIMEOUT if worker_timeout is None else worker_timeout
+    if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) \
+            or not 0 < timeout < math.inf:
+        raise RawkError(f"worker_timeout: expected a positive number of seconds, got {timeout!r}")
+    manifest = None
     done = {}
-    if manifest is not None:
+    if out is not None:
+        manifest = _Manifest(out, OutputPlan(out).add(MANIFEST, MANIFEST))
+        # Temporaries of writers that were killed: nothing else would ever remove them.
+        remove_stale_temporaries({os.path.dirname(f) for j in jobs for f in j.files.values()})
         done = {j.index: entry for j in jobs if (entry := manifest.finished(j)) is not None}
     todo = [j for j in jobs if j.index not in done]
     count = workers or (len(gpus) if gpus else 1)
     if ray:
         backend = _ray(todo, out, workers, ray)
     elif count > 1:
-        backend = _local(todo, out, count, gpus)
+        backend = _local(todo, out, count, gpus, timeout)
     else:
         backend = _in_process(todo, out, gpus[0] if gpus else None)
     return _results(jobs, done, todo, backend, manifest, progress)
@@ -677,13 +818,16 @@ def _results(jobs: list[Job], done: dict[int, dict], todo: list[Job],
     by_index = {j.index: j for j in todo}
     bar = tqdm(total=len(todo), unit="frame", disable=not progress,
                desc=f"rawk batch ({len(done)} skipped)" if done else "rawk batch")
+    finished = False
     try:
         for result in backend:
             if manifest is not None:
                 manifest.record(result, by_index[result.index])
             bar.update()
             yield result
+        finished = True
     finally:
+        bar.leave = finished   # a failed batch leaves its error line, not a bar above it
         bar.close()
         backend.close()
         if manifest is not None:

@@ -12,6 +12,17 @@ from .errors import ContextError, RawkError, SceneError, SettingsError
 EXIT_SCENE, EXIT_SETTINGS, EXIT_GPU, EXIT_OTHER = 2, 3, 4, 1
 
 
+class _ArgumentError(SettingsError):
+    """A command-line argument argparse refused."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with rawk's one-line errors and the settings exit code, not its usage text."""
+
+    def error(self, message: str):
+        raise _ArgumentError(message)
+
+
 def _positive(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -37,13 +48,17 @@ def _scene_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", help="fast | balanced | reference")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override one setting (repeatable); see the README's settings table")
+    p.add_argument("--root", metavar="DIR", help="confine every file a scene or job names "
+                   "(scene files, meshes, textures) to DIR, symlinks followed: for rendering "
+                   "scenes that others send")
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="rawk", description="Light pre-pass deferred lighting, "
+    p = _Parser(prog="rawk", description="Light pre-pass deferred lighting, "
                                 "ellipsoidal shadows and screen-space skin (RawK) for Python.")
     p.add_argument("--version", action="version", version=f"rawk {__version__}")
-    p.add_argument("--debug", action="store_true", help="show the traceback on errors")
+    p.add_argument("--debug", action="store_true", help="show the traceback on errors, and "
+                   "warnings (numpy's, the libraries') also when the command succeeds")
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("render", help="render a scene headless (EGL) to PNG / HDR / depth")
@@ -112,6 +127,13 @@ def _parser() -> argparse.ArgumentParser:
     j.add_argument("--ray", nargs="?", const=True, metavar="ADDRESS",
                    help="render on Ray actors: a local Ray instance, or the cluster at ADDRESS "
                    "(put --ray after JOBS, or write --ray=ADDRESS)")
+    j.add_argument("--root", metavar="DIR", help="confine every file a scene or job names "
+                   "(scene files, meshes, textures) to DIR, symlinks followed: for rendering "
+                   "scenes that others send")
+    j.add_argument("--worker-timeout", type=float, default=None, metavar="SECONDS",
+                   help="a local worker that sends no heartbeat for this long (stopped, or hung "
+                   "in the driver) is killed and its frames go to the others (default: "
+                   "%(default)s -> rawk.batch.WORKER_TIMEOUT, 60 s)")
     j.add_argument("--width", type=_positive, default=1280, help="frame width of jobs that give none")
     j.add_argument("--height", type=_positive, default=720, help="frame height of jobs that give none")
     j.add_argument("--preset", help="fast | balanced | reference (under each job's settings)")
@@ -124,13 +146,13 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _load_scene(path: str | None):
+def _load_scene(path: str | None, root: str | None = None):
     from .demo import demo_scene
     from .scene import Scene
     if path is None:
         return demo_scene()
     if Path(path).suffix.lower() == ".json":
-        return Scene.load(path)
+        return Scene.load(path, root=root)
     return Scene.for_model(path)
 
 
@@ -138,7 +160,7 @@ def _settings(args):
     """The settings of ``--preset`` and ``--set`` (one parser for every command)."""
     from .settings import Settings, parse_assignments
     overrides = parse_assignments(args.set)
-    if args.preset:
+    if args.preset is not None:
         overrides = {"preset": args.preset, **overrides}
     return Settings.from_dict(overrides)
 
@@ -146,14 +168,15 @@ def _settings(args):
 def _render(args) -> int:
     import json
 
-    from .outputs import DEPTH_PNG_SCALE, FILE_TYPES, for_file, require_exr, write_all, write_bytes
+    from .outputs import DEPTH_PNG_SCALE, FILE_TYPES, encode, for_file, require_exr
+    from .paths import OutputPlan, write_real
     from .renderer import Renderer
 
     settings = _settings(args)
-    scene = _load_scene(args.scene)
     # Frame output -> the file asked for (the colour is always written).
     files = {"color": args.output, **{name: getattr(args, name) for name in FILE_TYPES
-                                      if name != "color" and getattr(args, name)}}
+                                      if name != "color" and getattr(args, name) is not None}}
+    plan, real = OutputPlan(), {}
     for name, value in files.items():   # fail on a bad output before rendering
         flag = "--output" if name == "color" else f"--{name}"
         suffix = Path(value).suffix.lower()
@@ -161,6 +184,10 @@ def _render(args) -> int:
             raise RawkError(f"{flag} {value}: expected {' or '.join(FILE_TYPES[name])}")
         if suffix == ".exr":
             require_exr()
+        real[name] = plan.add(value, flag)
+    if args.meta is not None:
+        real["meta"] = plan.add(args.meta, "--meta")
+    scene = _load_scene(args.scene, args.root)
     device = None
     if args.reference:
         from .reference import render_reference
@@ -172,12 +199,14 @@ def _render(args) -> int:
                       strict_gl=args.strict_gl) as r:
             # Only what is written is read back.
             frame = r.render(scene, outputs=list(files))
-    write_all({Path(p): for_file(name, Path(p), getattr(frame, name)) for name, p in files.items()})
-    if args.meta:
+    encoded = {real[name]: encode(Path(p), for_file(name, Path(p), getattr(frame, name)))
+               for name, p in files.items()}
+    if args.meta is not None:
         meta = {**frame.meta, "files": files, "depth_png_scale": DEPTH_PNG_SCALE,
                 "renderer": frame.stats.get("renderer"),
                 "device": None if device is None else device.as_dict()}
-        write_bytes(Path(args.meta), (json.dumps(meta, indent=1) + "\n").encode())
+        encoded[real["meta"]] = (json.dumps(meta, indent=1) + "\n").encode()
+    write_real(encoded)   # every file or none
     if args.stats:
         print(json.dumps(frame.stats, default=str))
     return 0
@@ -187,7 +216,7 @@ def _view(args) -> int:
     from .viewer import view
     settings = _settings(args)
     # No scene: the viewer opens the demo with its lights moving.
-    scene = None if args.scene is None else _load_scene(args.scene)
+    scene = None if args.scene is None else _load_scene(args.scene, args.root)
     view(scene, settings, args.width, args.height, frames=args.frames,
          screenshot=args.screenshot, overlay=not args.no_overlay)
     return 0
@@ -222,7 +251,8 @@ def _batch(args) -> int:
     t0 = time.perf_counter()
     results = render_many(args.jobs, args.out, workers=args.workers, gpus=args.gpus, ray=args.ray,
                           width=args.width, height=args.height, settings=_settings(args),
-                          progress=True)
+                          progress=sys.stderr.isatty(), root=args.root,
+                          worker_timeout=args.worker_timeout)
     done = [r.skipped for r in results]
     rendered, seconds = done.count(False), time.perf_counter() - t0
     print(f"{rendered} frames rendered ({rendered / seconds:.2f} frames/s), {done.count(True)} "
@@ -270,16 +300,57 @@ def _info(args) -> int:
     return 0
 
 
+def _check_values(args) -> None:
+    """An empty value is a mistake (a shell variable that was not set), never a default."""
+    for name, value in vars(args).items():
+        for v in value if isinstance(value, list) else [value]:
+            if isinstance(v, str) and not v.strip():
+                flag = name if name in ("scene", "jobs") else "--" + name.replace("_", "-")
+                raise _ArgumentError(f"{flag}: expected a value, got an empty string")
+    timeout = getattr(args, "worker_timeout", None)
+    if timeout is not None and not (timeout > 0 and timeout < float("inf")):
+        raise _ArgumentError(f"--worker-timeout: expected a positive number of seconds, got {timeout}")
+
+
+def _report(e: BaseException) -> None:
+    from .paths import show
+    lines = getattr(e, "lines", None) or [str(e) if e.args else type(e).__name__]
+    print(f"rawk: error: {show(lines[0], 1000)}", file=sys.stderr)
+    for line in lines[1:]:
+        print(f"  {show(line, 1000)}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    try:
-        return {"render": _render, "view": _view, "bench": _bench, "batch": _batch,
-                "info": _info}[args.command](args)
-    except (RawkError, OSError) as e:
-        if args.debug:
-            raise
-        code = {SceneError: EXIT_SCENE, SettingsError: EXIT_SETTINGS, ContextError: EXIT_GPU}
-        print(f"rawk: error: {str(e).splitlines()[0] if e.args else type(e).__name__}", file=sys.stderr)
-        for line in str(e).splitlines()[1:]:
-            print(f"  {line}", file=sys.stderr)
-        return next((c for t, c in code.items() if isinstance(e, t)), EXIT_OTHER)
+    import warnings
+
+    from .errors import RawkWarning
+    debug = "--debug" in (sys.argv[1:] if argv is None else argv)
+    code = {SceneError: EXIT_SCENE, SettingsError: EXIT_SETTINGS, ContextError: EXIT_GPU}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            args = _parser().parse_args(argv)
+            _check_values(args)
+            result = {"render": _render, "view": _view, "bench": _bench, "batch": _batch,
+                      "info": _info}[args.command](args)
+        except (RawkError, OSError, RecursionError, MemoryError) as e:
+            if debug:
+                for w in caught:
+                    print(warnings.formatwarning(w.message, w.category, w.filename, w.lineno),
+                          end="", file=sys.stderr)
+                raise
+            # On failure stderr holds the one error line: warnings would only bury it.
+            if isinstance(e, RecursionError):
+                e = SceneError("input nested too deeply")
+            elif isinstance(e, MemoryError):
+                e = RawkError("out of memory")
+            _report(e)
+            return next((c for t, c in code.items() if isinstance(e, t)), EXIT_OTHER)
+    from .paths import show
+    for w in caught:   # rawk's own warnings always; the libraries' only with --debug
+        if issubclass(w.category, RawkWarning):
+            print(f"rawk: warning: {show(w.message, 1000)}", file=sys.stderr)
+        elif debug:
+            print(warnings.formatwarning(w.message, w.category, w.filename, w.lineno),
+                  end="", file=sys.stderr)
+    return result

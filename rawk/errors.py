@@ -27,3 +27,7 @@ class SettingsError(RawkError, ValueError):
 
 class ContextError(RawkError, RuntimeError):
     """No usable OpenGL context, a GL limit exceeded, or a shader/framebuffer failure."""
+
+
+class RawkWarning(UserWarning):
+    """Something rawk recovered from (a corrupt cache or manifest line) and says so."""

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import io
-import os
 import tempfile
 from pathlib import Path
 
@@ -10,6 +9,7 @@ import numpy as np
 from PIL import Image
 
 from .errors import RawkError, install_hint
+from .paths import OutputPlan, write_real
 
 
 # The file types each Frame output can be written as (rawk render's flags, rawk batch's keys).
@@ -84,16 +84,9 @@ def _encode_exr(array: np.ndarray) -> bytes:
         return Path(tmp.name).read_bytes()
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def write_all(outputs: dict[Path, np.ndarray]) -> None:
-    """Encode every output first (a bad format or a failed encode writes nothing), then move
-    each into place atomically: every file is whole, old or new. (A failure between two
-    renames can leave the first new and the second old.)"""
+    """Encode every output first (a bad format or a failed encode writes nothing), then
+    write them all or none (see :func:`write_files`)."""
     write_files({Path(p): encode(Path(p), a) for p, a in outputs.items()})
 
 
@@ -102,19 +95,9 @@ def write_bytes(path: Path, data: bytes) -> None:
 
 
 def write_files(encoded: dict[Path, bytes]) -> None:
-    temps: list[tuple[str, Path]] = []
-    mode_mask = _umask()
-    try:
-        for path, data in encoded.items():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-            temps.append((tmp, path))
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-            os.chmod(tmp, 0o666 & ~mode_mask)   # mkstemp makes 0600; outputs are ordinary files
-        for tmp, path in temps:
-            os.replace(tmp, path)
-    finally:
-        for tmp, _ in temps:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+    """Write each file whole, all of them or none: outputs resolve (symlinks followed) to
+    distinct regular files (see rawk.paths.OutputPlan), folders are made as needed and
+    removed again when writing fails."""
+    plan = OutputPlan()
+    real = {plan.add(p, str(p)): data for p, data in encoded.items()}
+    write_real(real)

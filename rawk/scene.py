@@ -9,10 +9,12 @@ from __future__ import annotations
 
 import difflib
 import inspect
+import io
 import itertools
 import json
 import math
 import numbers
+import os
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any, ClassVar
@@ -23,6 +25,7 @@ from PIL import Image
 
 from rawk import meshes
 from rawk.errors import SceneError, SettingsError
+from rawk.paths import check_regular, check_text, confined, read_regular, show
 from rawk.settings import validate_overrides
 
 __all__ = [
@@ -60,6 +63,9 @@ def last_stamp() -> int:
 
 # Scene files this large are certainly not hand-written scenes; refuse before parsing.
 _MAX_SCENE_FILE_BYTES = 64 * 2**20
+_MAX_TEXTURE_FILE_BYTES = 256 * 2**20
+# The GPU path is float32: a number past this is inf there.
+FLOAT32_MAX = float(np.finfo(np.float32).max)
 
 
 # --------------------------------------------------------------------------- validation
@@ -112,6 +118,8 @@ def _number(lo: float | None = None, hi: float | None = None, *,
             x = float(value)
         except OverflowError:
             x = math.inf
+        if math.isfinite(x) and abs(x) > FLOAT32_MAX:
+            raise _Invalid(f"expected {desc} within float32's range (±3.4e38), got {_show(value)}")
         if (not math.isfinite(x)
                 or (lo is not None and (x <= lo if lo_open else x < lo))
                 or (hi is not None and (x >= hi if hi_open else x > hi))):
@@ -141,6 +149,24 @@ def _integer(lo: int, hi: int) -> Callable[[Any], int]:
 _finite = _number()
 _non_negative = _number(0.0)
 _positive = _number(0.0, lo_open=True)
+# Colours and factors are bounded so that their products (albedo × colour × intensity, the
+# ambient and background terms, summed over lights) stay finite in float32 and fp16 buffers.
+def _capped(base: Callable[[Any], float], cap: float, why: str) -> Callable[[Any], float]:
+    """``base`` with an upper limit reported on its own (the lower one keeps its message)."""
+
+    def check(value: Any) -> float:
+        x = base(value)
+        if x > cap:
+            raise _Invalid(f"expected at most {cap:g} ({why}), got {_show(value)}")
+        return x
+
+    check.desc = base.desc
+    check.schema = {**base.schema, "maximum": cap}
+    return check
+
+
+_reflectance = _capped(_non_negative, 1e3, "so lighting stays finite in float32")
+_radiance = _capped(_non_negative, 1e4, "so lighting stays finite in float32")
 
 
 def _vector(n: int, element: Callable[[Any], float] = _finite) -> Callable[[Any], tuple]:
@@ -699,13 +725,13 @@ def camera_from_spec(spec: Mapping[str, Any], base: Camera | None = None) -> Cam
 
 def _specular(value: Any) -> float | Vec3:
     if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
-        return _non_negative(value)
+        return _reflectance(value)
     if isinstance(value, (list, tuple, np.ndarray)):
-        return _vector(3, _non_negative)(value)
+        return _vector(3, _reflectance)(value)
     raise _Invalid(f"expected a number >= 0 or a list of 3 numbers >= 0, got {_show(value)}")
 
 
-_specular.schema = {"anyOf": [_non_negative.schema, _vector(3, _non_negative).schema]}
+_specular.schema = {"anyOf": [_reflectance.schema, _vector(3, _reflectance).schema]}
 
 
 class Material(Versioned):
@@ -718,11 +744,11 @@ class Material(Versioned):
     """
 
     _fields = {
-        "albedo": _Field(_vector(3, _non_negative), "Diffuse reflectance, times the texture "
+        "albedo": _Field(_vector(3, _reflectance), "Diffuse reflectance, times the texture "
                          "and the mesh's vertex colours.", "linear RGB"),
         "specular": _Field(_specular, "Specular reflectance: one number (grey) or a colour.",
                            "linear RGB"),
-        "specular_power": _Field(_non_negative, "Exponent of the Blinn-Phong highlight: "
+        "specular_power": _Field(_capped(_non_negative, 1e6, "the shader clamps to 65504"), "Exponent of the Blinn-Phong highlight: "
                                  "larger is smaller and sharper."),
         "kind": _Field(_choice("opaque", "skin", "transparent"),
                        "`opaque`; `skin`: opaque, with screen-space subsurface scattering "
@@ -776,8 +802,8 @@ class Light(Versioned):
 
 _LIGHT_FIELDS = {
     "position": _Field(_vector(3), "Centre of the light's volume.", "m"),
-    "color": _Field(_vector(3, _non_negative), "Colour of the light.", "linear RGB"),
-    "intensity": _Field(_non_negative, "Factor on `color` (see Shading model)."),
+    "color": _Field(_vector(3, _reflectance), "Colour of the light.", "linear RGB"),
+    "intensity": _Field(_radiance, "Factor on `color` (see Shading model)."),
     "shadows": _Field(_boolean, "Whether the light casts shadows (a cube shadow map; the "
                       "`shadow.*` settings)."),
 }
@@ -961,9 +987,9 @@ class Scene(Versioned):
         "camera": _Field(_camera_or_none, "The camera that renders the scene.",
                          file={"$ref": "#/$defs/camera"},
                          default="framed to fit the meshes (see Camera)"),
-        "ambient": _Field(_vector(3, _non_negative), "Light reaching every surface from "
+        "ambient": _Field(_vector(3, _radiance), "Light reaching every surface from "
                           "everywhere, times its albedo.", "linear RGB"),
-        "background": _Field(_vector(3, _non_negative), "Radiance where no mesh is hit.",
+        "background": _Field(_vector(3, _radiance), "Radiance where no mesh is hit.",
                              "linear RGB"),
         "settings": _Field(_settings_field, "Setting overrides, by dotted key or nested by group.",
                            file={"$ref": "#/$defs/settings"}, default="{} (the preset's)"),
@@ -1085,30 +1111,75 @@ class Scene(Versioned):
         boxes = np.array([m.bounds() for m in self._meshes])
         return np.array([boxes[:, 0].min(axis=0), boxes[:, 1].max(axis=0)])
 
-    def frame_camera(self, fov_y: float = 50.0, aspect: float = 16.0 / 9.0) -> Camera:
-        """A camera from the front (+z) and above, aimed at the bounds' centre, that fits the
-        bounds' sphere in both the vertical and the horizontal field of view at ``aspect``."""
-        bounds = self.bounds()
+    def frame_camera(self, fov_y: float = 50.0, aspect: float = 16.0 / 9.0, *,
+                     bounds: np.ndarray | None = None,
+                     direction: np.ndarray | None = None) -> Camera:
+        """A camera from the front (+z) and above (or from ``direction``), aimed at the
+        bounds' centre, that fits the bounds' sphere (of ``bounds`` where given) in both the
+        vertical and the horizontal field of view at ``aspect``."""
+        bounds = self.bounds() if bounds is None else bounds
         if bounds is None:
             return Camera(position=(0.0, 2.0, 6.0), target=(0.0, 1.0, 0.0), fov_y=fov_y)
+        view = _VIEW_DIRECTION if direction is None else np.asarray(direction, np.float64)
         centre, radius = _bounding_sphere(bounds)
+        radius = max(radius, 1e-6 * max(1.0, float(np.abs(centre).max())))   # a single point
         half_y = math.radians(fov_y) / 2.0
         half = min(half_y, math.atan(aspect * math.tan(half_y)))
         distance = _FRAME_MARGIN * radius / math.sin(half)
+        up = (0.0, 1.0, 0.0) if abs(view[1]) < 0.99 else (0.0, 0.0, -1.0)
         # The near plane sits well in front of the sphere (room to orbit or dolly in) but not
         # closer than needed: far/near stays small, so depth precision is fine at any scale.
-        return Camera(position=centre + distance * _VIEW_DIRECTION, target=centre, fov_y=fov_y,
+        return Camera(position=centre + distance * view, target=centre, fov_y=fov_y, up=up,
                       near=max(distance - 2.0 * radius, 1e-3 * radius),
                       far=distance + 2.0 * radius)
+
+    def _robust_view(self) -> tuple[np.ndarray | None, np.ndarray]:
+        """Bounds that a few stray vertices do not decide, and a view direction that does not
+        see a flat model edge-on, from the meshes' world-space vertices."""
+        points = []
+        for m in self._meshes:
+            for part in m.parts:
+                pos = part.geometry.positions
+                if len(pos) > 20000:   # a sample is enough for percentiles
+                    pos = pos[:: len(pos) // 20000 + 1]
+                world = (m.transform @ part.transform)
+                points.append(pos.astype(np.float64) @ world[:3, :3].T + world[:3, 3])
+        if not points:
+            return None, _VIEW_DIRECTION
+        pts = np.concatenate(points)
+        lo, hi = np.percentile(pts, 2, axis=0), np.percentile(pts, 98, axis=0)
+        reach = 2.0 * max(float((hi - lo).max()), 1e-12)
+        inside = np.all((pts >= lo - reach) & (pts <= hi + reach), axis=1)
+        pts = pts[inside]
+        bounds = np.array([pts.min(axis=0), pts.max(axis=0)])
+        view = _VIEW_DIRECTION
+        if len(pts) >= 3:
+            centred = pts - pts.mean(axis=0)
+            _, sv, axes = np.linalg.svd(centred[:: max(1, len(centred) // 5000)],
+                                        full_matrices=False)
+            normal = axes[-1]
+            # Flat (its thinnest extent under a tenth of its widest) and seen nearly edge-on
+            # from the usual direction: look along its normal instead, tilted a little.
+            if sv[0] > 0 and sv[-1] < 0.1 * sv[0] and abs(normal @ view) < 0.5:
+                if normal @ view < 0 or (normal @ view == 0 and normal.sum() < 0):
+                    normal = -normal
+                view = normal + 0.3 * _VIEW_DIRECTION
+                view = view / np.linalg.norm(view)
+        return bounds, view
 
     @classmethod
     def for_model(cls, path: str | Path, ambient=(0.03, 0.03, 0.03)) -> Scene:
         """A scene showing one model file: framed by :meth:`frame_camera` (fov 45°, 16:9)
-        and lit by a key, a fill and a rim point light scaled to the model's bounds."""
+        and lit by a key, a fill and a rim point light scaled to the model's bounds. The
+        bounds leave out stray vertices far from the rest (past twice the extent of the
+        2nd-98th percentile box), and a flat model is seen from along its normal."""
+        check_text(path, "model file", SceneError)
         scene = cls(ambient=ambient)
         scene.add_mesh(path)
-        scene.camera = scene.frame_camera(fov_y=45.0)
-        centre, radius = _bounding_sphere(scene.bounds())
+        bounds, view = scene._robust_view()
+        scene.camera = scene.frame_camera(fov_y=45.0, bounds=bounds, direction=view)
+        centre, radius = _bounding_sphere(bounds)
+        radius = max(radius, 1e-6 * max(1.0, float(np.abs(centre).max())))
         # Each light sits 2 radii from the centre with a 4-radius volume, so the whole
         # bounding sphere is inside it; its intensity makes strength · albedo the radiance of
         # a surface at the centre facing it (the key: 0.8 albedo -> 0.8 radiance).
@@ -1122,38 +1193,44 @@ class Scene(Versioned):
         return scene
 
     @classmethod
-    def load(cls, path: str | Path) -> Scene:
-        """Load a JSON scene file; mesh and texture paths are relative to the file."""
-        path = Path(path)
-        src = str(path)
-        try:
-            size = path.stat().st_size
-            if size > _MAX_SCENE_FILE_BYTES:
-                raise SceneError(f"{src}: scene file is {size / 2**20:.0f} MiB, expected at most "
-                                 f"{_MAX_SCENE_FILE_BYTES // 2**20} MiB")
-            raw = path.read_bytes()
-        except FileNotFoundError:
-            raise SceneError(f"{src}: no such scene file") from None
-        except OSError as e:
-            raise SceneError(f"{src}: cannot read scene file ({e.strerror or e})") from None
-        try:
-            text = raw.decode("utf-8-sig")
-        except UnicodeDecodeError as e:
-            raise SceneError(f"{src}: expected UTF-8 JSON text, found an invalid byte at "
-                             f"offset {e.start}") from None
-        try:
-            data = json.loads(text, object_pairs_hook=_JsonObject.from_pairs)
-        except json.JSONDecodeError as e:
-            raise SceneError(f"{src}: line {e.lineno} column {e.colno}: invalid JSON: {e.msg}") \
-                from None
-        except RecursionError:
-            raise SceneError(f"{src}: invalid JSON: nested too deeply") from None
-        return cls.from_dict(data, base_dir=path.parent, source=src)
+    def load(cls, path: str | Path, root: str | Path | None = None) -> Scene:
+        """Load a JSON scene file; mesh and texture paths are relative to the file.
+
+        ``root``: every file the scene names (meshes, textures) must resolve, symlinks
+        followed, inside this folder, as must ``path`` itself: for scenes from others."""
+        src = show(path)
+        if root is not None:
+            path = confined(path, root, "scene file", SceneError)
+        raw = read_regular(path, "scene file", _MAX_SCENE_FILE_BYTES, SceneError)
+        data = parse_json(raw, src)
+        del raw
+        return cls.from_dict(data, base_dir=Path(path).parent, source=src, root=root)
 
     @classmethod
-    def from_dict(cls, data: Any, base_dir: str | Path = ".", source: str = "<dict>") -> Scene:
-        """Build a scene from parsed scene-file JSON (see docs/scene-format.md)."""
-        return _Loader(Path(base_dir), source).scene(data)
+    def from_dict(cls, data: Any, base_dir: str | Path = ".", source: str = "<dict>",
+                  root: str | Path | None = None) -> Scene:
+        """Build a scene from parsed scene-file JSON (see docs/scene-format.md); ``root`` as
+        in :meth:`load`."""
+        return _Loader(Path(base_dir), source, root).scene(data)
+
+
+def parse_json(raw: bytes, src: str, where: str = "") -> Any:
+    """Parsed JSON text (UTF-8, a BOM allowed), every failure a one-line SceneError:
+    invalid bytes, syntax, integers past Python's digit limit, nesting too deep."""
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"{src}{where}: expected UTF-8 JSON text, found an invalid byte at "
+                         f"offset {e.start}") from None
+    try:
+        return json.loads(text, object_pairs_hook=_JsonObject.from_pairs)
+    except json.JSONDecodeError as e:
+        at = f"line {e.lineno} column {e.colno}" if not where else f"column {e.colno}"
+        raise SceneError(f"{src}{where}: {at}: invalid JSON: {e.msg}") from None
+    except RecursionError:
+        raise SceneError(f"{src}{where}: invalid JSON: nested too deeply") from None
+    except ValueError as e:   # an integer of thousands of digits (Python's int limit)
+        raise SceneError(f"{src}{where}: invalid JSON: {show(e, 100)}") from None
 
 
 # --------------------------------------------------------------------------- scene file
@@ -1195,8 +1272,18 @@ _LIGHT_KEYS = {kind: _file_keys(cls) for kind, cls in _LIGHT_TYPES.items()}
 class _Loader:
     """Turns scene-file JSON into a Scene; every error names source, JSON path and expectation."""
 
-    def __init__(self, base_dir: Path, source: str):
-        self.base_dir, self.source = base_dir, source
+    def __init__(self, base_dir: Path, source: str, root: str | Path | None = None):
+        self.base_dir, self.source, self.root = base_dir, source, root
+
+    def file(self, rel: str, path: str, what: str) -> str:
+        """A file the scene names, relative to its folder: a real file name, inside the root
+        when there is one (checked first, so the message tells nothing of files outside)."""
+        try:
+            check_text(rel, what, SceneError)
+            full = os.path.join(self.base_dir, rel)
+            return full if self.root is None else confined(full, self.root, what, SceneError)
+        except SceneError as e:
+            self.fail(path, str(e))
 
     def fail(self, path: str, what: str):
         raise SceneError(f"{self.source}: {path}: {what}")
@@ -1209,8 +1296,9 @@ class _Loader:
         for key in value:
             if key not in allowed:
                 listed = ", ".join(f"'{k}'" for k in allowed)
-                self.fail(_key_path(path, key),
-                          f"unknown key{_suggest(key, allowed)}; expected one of {listed}")
+                hint = _suggest(key, allowed) if len(key) < 100 else ""
+                self.fail(_key_path(path, show(key, 60)),
+                          f"unknown key{hint}; expected one of {listed}")
         for key in required:
             if key not in value:
                 self.fail(path, f"missing required key '{key}'")
@@ -1234,18 +1322,33 @@ class _Loader:
             self.fail(path + e.suffix, e.what)
 
     def scan(self, data: Any) -> None:
-        """Reject NaN/Infinity and duplicate keys anywhere (iterative: JSON may nest deeply)."""
-        stack = [(data, "$")]
+        """Reject NaN/Infinity and duplicate keys anywhere (iterative: JSON may nest deeply).
+        A value's JSON path is spelled out only when it is reported: each stack entry holds
+        its parent's entry and its key, so a file of millions of elements costs no strings."""
+        stack: list[tuple[Any, Any]] = [(data, None)]
+
+        def spell(node) -> str:
+            keys = []
+            while node is not None:
+                node, key = node
+                keys.append(key)
+            out = "$"
+            for key in reversed(keys):
+                out = f"{out}[{key}]" if isinstance(key, int) else _key_path(out, show(key, 60))
+            return out
+
         while stack:
-            value, path = stack.pop()
+            value, where = stack.pop()
             if isinstance(value, float) and not math.isfinite(value):
-                self.fail(path, f"expected a finite number, got {_show(value)}")
+                self.fail(spell(where), f"expected a finite number, got {_show(value)}")
             elif isinstance(value, dict):
                 for key in getattr(value, "duplicates", ()):
-                    self.fail(_key_path(path, key), "duplicate key; expected each key once")
-                stack.extend((v, _key_path(path, k)) for k, v in value.items())
+                    self.fail(spell((where, key)), "duplicate key; expected each key once")
+                stack.extend((v, (where, k)) for k, v in value.items()
+                             if isinstance(v, (float, dict, list)))
             elif isinstance(value, list):
-                stack.extend((v, f"{path}[{i}]") for i, v in enumerate(value))
+                stack.extend((v, (where, i)) for i, v in enumerate(value)
+                             if isinstance(v, (float, dict, list)))
 
     def sequence(self, value: Any, path: str) -> list:
         if not isinstance(value, list):
@@ -1267,7 +1370,7 @@ class _Loader:
             fields = self.object(top["camera"], "$.camera", required=placement,
                                  optional=tuple(k for k in _CAMERA_KEYS if k not in placement))
             camera = self.build(camera_from_spec, "$.camera", spec=fields)
-        colours = {k: self.check(_vector(3, _non_negative), top[k], f"$.{k}")
+        colours = {k: self.check(_vector(3, _radiance), top[k], f"$.{k}")
                    for k in ("ambient", "background") if k in top}
         settings = {}
         if "settings" in top:
@@ -1308,14 +1411,20 @@ class _Loader:
 
     def image(self, value: Any, path: str) -> np.ndarray:
         rel = self.check(_string, value, path)
-        file = self.base_dir / rel
+        file = self.file(rel, path, "texture")
+        if not os.path.exists(file):
+            self.fail(path, f"expected an image file, found no file '{show(rel)}' (looked for "
+                            f"{show(file)})")
         try:
-            with Image.open(file) as img:
+            data = read_regular(file, "texture", _MAX_TEXTURE_FILE_BYTES, SceneError)
+        except SceneError as e:
+            self.fail(path, f"expected a readable image file: {e}")
+        try:
+            with Image.open(io.BytesIO(data)) as img:
                 return np.asarray(img.convert("RGBA"))
-        except FileNotFoundError:
-            self.fail(path, f"expected an image file, found no file '{rel}' (looked for {file})")
         except Exception as e:  # Pillow raises many types for unreadable or hostile images
-            self.fail(path, f"expected a readable image file, '{rel}' failed: {e}")
+            self.fail(path, f"expected a readable image file, '{show(rel)}' failed: "
+                            f"{show(e, 200)}")
 
     def mesh(self, spec: Any, path: str, materials: dict[str, Material], index: int) -> MeshInstance:
         if not isinstance(spec, dict):
@@ -1339,8 +1448,9 @@ class _Loader:
         else:
             self.object(spec, path, optional=("path",) + _MESH_KEYS)
             rel = self.check(_string, spec["path"], f"{path}.path")
+            file = self.file(rel, f"{path}.path", "mesh file")
             try:
-                parts = meshes.load_mesh_file(self.base_dir / rel)
+                parts = meshes.load_mesh_file(file)
             except SceneError as e:
                 self.fail(f"{path}.path", str(e))
             default_name = Path(rel).stem

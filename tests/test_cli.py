@@ -66,21 +66,24 @@ def test_debug_shows_the_traceback(tmp_path):
     assert proc.returncode != 0 and "Traceback" in proc.stderr and "SceneError" in proc.stderr
 
 
-def test_interrupted_write_keeps_the_old_file(tmp_path, monkeypatch):
-    target = tmp_path / "frame.png"
+def test_interrupted_write_keeps_the_old_files(tmp_path, monkeypatch):
+    """All or nothing: the first file moved into place is put back when the second fails."""
+    from rawk import paths
+    target, first = tmp_path / "frame.png", tmp_path / "a.png"
     target.write_bytes(b"old")
+    first.write_bytes(b"old a")
     real_replace = os.replace
 
-    def fail_second(src, dst, calls=[]):
+    def fail_second(src, dst, calls=[], **kw):
         calls.append(dst)
         if len(calls) == 2:
             raise KeyboardInterrupt
-        real_replace(src, dst)
-    monkeypatch.setattr(outputs.os, "replace", fail_second)
+        real_replace(src, dst, **kw)
+    monkeypatch.setattr(paths.os, "replace", fail_second)
     arr = np.zeros((4, 4, 3), np.uint8)
     with pytest.raises(KeyboardInterrupt):
-        outputs.write_all({tmp_path / "a.png": arr, target: arr})
-    assert target.read_bytes() == b"old"
+        outputs.write_all({first: arr, target: arr})
+    assert target.read_bytes() == b"old" and first.read_bytes() == b"old a"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "frame.png"]   # no temporaries
 
 
