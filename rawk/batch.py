@@ -188,7 +188,7 @@ class _Reader:
         self.scenes: dict[str, tuple[Scene | None, str]] = {}   # key -> (scene, file digest)
         self.plan = None if out_dir is None else OutputPlan(out_dir)
         if self.plan is not None:   # the manifest is no job's to write, nor a folder of one
-            self.manifest = self.plan.add(MANIFEST, MANIFEST)
+            self.manifest = self.plan.add(MANIFEST, f"the batch's {MANIFEST}")
         self.errors: list[RawkError] = []
         # Per distinct settings object of a line: (validated overrides, Settings); per
         # (settings, scene): the effective settings. 100,000 lines share a handful.
@@ -294,9 +294,9 @@ class _Reader:
         files = {}
         for key, rel in found.items():
             try:
-                files[key] = self.plan.add(rel, f"{where} ({key})")
+                files[key] = self.plan.add(rel, where, key)
             except RawkError as e:   # the same file as, or the folder of, another output
-                raise SceneError(f"{key}: {e}") from None
+                raise SceneError(str(e)) from None
         return {k: str(PurePosixPath(v)) for k, v in found.items()}, files
 
 

@@ -124,40 +124,43 @@ class OutputPlan:
         self.folders: dict[str, str] = {}   # real folder of some output -> who named that output
         self._parents: dict[str, str] = {}  # user folder -> its real path (batches repeat them)
 
-    def add(self, path: str | os.PathLike, who: str) -> str:
-        text = check_text(path, who)
+    def add(self, path: str | os.PathLike, who: str, label: str | None = None) -> str:
+        """The real path of output ``path``, which ``who`` writes (messages start with
+        ``label``, default ``who``)."""
+        text = check_text(path, label or who)
         if self.root is not None and not os.path.isabs(text):
             text = os.path.join(self.root, text)
         head, name = os.path.split(os.path.abspath(text))
+        label = label or who
         if not name or name in (".", ".."):
-            raise RawkError(f"{who} {show(path)}: expected a file name")
+            raise RawkError(f"{label}: {show(path)}: expected a file name")
         if len(os.fsencode(name)) > NAME_MAX:
-            raise RawkError(f"{who} {show(path)}: the file name is longer than {NAME_MAX} bytes")
+            raise RawkError(f"{label}: {show(path)}: the file name is longer than {NAME_MAX} bytes")
         folder = self._parents.get(head)
         if folder is None:
-            folder = self._parents[head] = self._folder(head, path, who)
+            folder = self._parents[head] = self._folder(head, path, label)
         real = os.path.join(folder, name)
         if self.root is not None and not real.startswith(self.root.rstrip(os.sep) + os.sep):
-            raise RawkError(f"{who} {show(path)}: resolves to {show(real)}, outside the output "
+            raise RawkError(f"{label}: {show(path)}: resolves to {show(real)}, outside the output "
                             f"folder {show(self.root)} (a symbolic link leads out of it)")
         if real in self.files:
-            raise RawkError(f"{who} {show(path)}: the same file as {self.files[real]}")
+            raise RawkError(f"{label}: {show(path)} is also written by {self.files[real]}")
         if real in self.folders:
-            raise RawkError(f"{who} {show(path)}: a folder of the output of {self.folders[real]}")
+            raise RawkError(f"{label}: {show(path)} is a folder of what {self.folders[real]} writes")
         try:
             st = os.lstat(real)
         except FileNotFoundError:
             pass
         except OSError as e:
-            raise RawkError(f"{who} {show(path)}: cannot write ({e.strerror or e})") from None
+            raise RawkError(f"{label}: {show(path)}: cannot write ({e.strerror or e})") from None
         else:
             if not stat.S_ISREG(st.st_mode):
-                raise RawkError(f"{who} {show(path)}: expected a regular file to replace, found "
+                raise RawkError(f"{label}: {show(path)}: expected a regular file to replace, found "
                                 f"{_kind(st.st_mode)}")
         up = folder
         while up not in self.folders:   # every folder above it, up to one seen already
             if up in self.files:
-                raise RawkError(f"{who} {show(path)}: its folder {show(up)} is the output of "
+                raise RawkError(f"{label}: {show(path)}: its folder {show(up)} is written by "
                                 f"{self.files[up]}")
             self.folders[up] = who
             parent = os.path.dirname(up)
@@ -181,9 +184,9 @@ class OutputPlan:
                 probe = parent
                 continue
             except OSError as e:
-                raise RawkError(f"{who} {show(path)}: cannot write ({e.strerror or e})") from None
+                raise RawkError(f"{who}: {show(path)}: cannot write ({e.strerror or e})") from None
             if not stat.S_ISDIR(st.st_mode):
-                raise RawkError(f"{who} {show(path)}: {show(probe)} is {_kind(st.st_mode)}, "
+                raise RawkError(f"{who}: {show(path)}: {show(probe)} is {_kind(st.st_mode)}, "
                                 "not a folder")
             break
         return folder
