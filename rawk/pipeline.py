@@ -343,6 +343,9 @@ class Pipeline:
     def check_gl(self, where: str) -> None:
         error = self.ctx.error
         if error != "GL_NO_ERROR":
+            # GL keeps one flag per error kind until read: read them all, so the next frame
+            # is judged on its own errors, not on this one's.
+            self.clear_gl_errors()
             raise ContextError(f"{error} raised by the {where} stage (strict GL checking)")
 
     @property
@@ -358,6 +361,21 @@ class Pipeline:
         """Execute the stages the scene needs; returns their names in order. ``keep``: the
         slots the caller reads once the frame is done (None: all of them); the others need
         only feed the stages."""
+        try:
+            return self._run(scene, settings, view, keep)
+        except ContextError:
+            # The failure is reported: what GL still flags belongs to it (an out-of-memory
+            # allocation, a stage's error), not to the next frame.
+            self.clear_gl_errors()
+            raise
+
+    def clear_gl_errors(self) -> None:
+        for _ in range(8):   # one flag per error kind at most
+            if self.ctx.error == "GL_NO_ERROR":
+                break
+
+    def _run(self, scene: Scene, settings: Settings, view: View,
+             keep: Collection[str] | None = None) -> list[str]:
         w, h = view.width, view.height
         if w > self.max_size[0] or h > self.max_size[1]:
             raise ContextError(f"viewport {w}x{h} exceeds this GPU's limit of "

@@ -134,7 +134,8 @@ class ShadowSettings(_Group):
     bias: float = option("Receiver offset along its normal, in shadow-map texels at its distance.",
                          presets=1.5, lo=0.0, hi=16.0, type=float)
     cache_mb: float = option("Byte budget of the cube-map pool, in MiB (75: about 100 cubes of "
-                             "256^2 x 6 at 16 bits).", presets=75.0, lo=1.0, hi=65536.0, type=float)
+                             "256^2 x 6 at 16 bits); the pool always holds at least one cube, whatever this "
+                             "says.", presets=75.0, lo=1.0, hi=65536.0, type=float)
     updates_per_frame: int = option(
         "Re-renders of existing maps allowed per frame (maps never rendered are always "
         "rendered).", presets={"fast": 4, "balanced": 8, "reference": 4096}, lo=0, hi=4096, type=int)

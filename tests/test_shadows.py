@@ -200,7 +200,11 @@ def test_no_shadowed_light_allocates_no_shadow_maps(render):
     assert "shadows" not in stats["stages"] and "shadow_cache_bytes" not in stats
 
 
-def test_a_budget_below_one_map_is_a_clear_error(render):
+def test_a_budget_below_one_map_still_holds_one(render):
+    """shadow.resolution's whole range works with the default budget: the pool holds one
+    cube even where shadow.cache_mb is smaller (here 1 MiB for a 6 MiB cube)."""
     scene = sphere_shadow_scene(rawk.PointLight(position=(0, 2.6, 0), radius=6, shadows=True))
-    with pytest.raises(rawk.SettingsError, match=r"shadow.cache_mb.*cannot hold one 4096x4096 32-bit"):
-        render(scene, 16, 16, **{"shadow.cache_mb": 8, "shadow.resolution": 4096, "shadow.bits": 32})
+    small = render(scene, 16, 16, **{"shadow.cache_mb": 1, "shadow.resolution": 512, "shadow.bits": 32})
+    assert small.stats["shadow_cache_bytes"] == 6 * 512 * 512 * 4
+    roomy = render(scene, 16, 16, **{"shadow.resolution": 512, "shadow.bits": 32})
+    np.testing.assert_array_equal(small.hdr, roomy.hdr)

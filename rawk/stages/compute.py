@@ -14,12 +14,11 @@ Where the context offers no GL 4.3 the lighting stage runs ``gs`` instead (``lig
 """
 from __future__ import annotations
 
-import json
-import os
 import time
 
 import moderngl
 
+from .. import cache
 from ..errors import ContextError
 
 # Per light, seven vec4 of the storage buffer (light_list.vert).
@@ -83,12 +82,7 @@ def _key(ctx: moderngl.Context) -> str:
 
 
 def _known(ctx: moderngl.Context) -> dict:
-    try:
-        known = json.loads(_cache_file().read_text())
-    except (OSError, ValueError):
-        return {}
-    if not isinstance(known, dict):
-        return {}
+    known = cache.read(_cache_file().name)
     paths = [p for p in AUTO_PATHS if p != "compute" or compute_available(ctx)]
     return {k: v for k, v in known.items() if v in paths}
 
@@ -126,20 +120,9 @@ def calibrated_light_path(io, stage) -> str | None:
     finally:
         io.share("shadow.batches", batches)
     best = min(timings, key=timings.get)
-    try:
-        path = _cache_file()
-        try:
-            stored = json.loads(path.read_text())
-        except (OSError, ValueError):
-            stored = {}
-        stored = stored if isinstance(stored, dict) else {}
-        stored[_key(ctx)] = best
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(stored, indent=1))
-        os.replace(tmp, path)
-    except OSError:
-        pass   # an unwritable cache only means measuring again next time
+    stored = cache.read(_cache_file().name)
+    stored[_key(ctx)] = best
+    cache.write(_cache_file().name, stored)
     io.stats["light_path_ms"] = {p: round(t * 1e3, 3) for p, t in timings.items()}
     return best
 

@@ -15,8 +15,6 @@ batch that needs a slot evicts the least recently used map (ties: the farthest l
 """
 from __future__ import annotations
 
-import json
-import os
 import statistics
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +23,7 @@ from typing import Callable
 import moderngl
 import numpy as np
 
+from .. import cache
 from ..errors import ContextError, SettingsError
 from ..gpu_scene import LIGHT_ATTRS, pack_lights
 from .base import FRONT_FACE, Stage
@@ -148,14 +147,12 @@ class ShadowStage(Stage):
     # -- pool -----------------------------------------------------------------------------
     def _ensure_pool(self, io, wanted: int) -> ShadowPool:
         """A pool for ``wanted`` maps within the budget: grown by doubling (so a scene that
-        gains lights reallocates rarely), never beyond ``shadow.cache_mb``."""
+        gains lights reallocates rarely), never beyond ``shadow.cache_mb`` except that it
+        always holds one map: a resolution in its range works with any budget."""
         s = io.settings.shadow
         cube = _cube_bytes(s.resolution, s.bits)
-        limit = min(int(s.cache_mb * 2**20) // cube, io.ctx.info["GL_MAX_ARRAY_TEXTURE_LAYERS"] // 6)
-        if limit < 1:
-            raise SettingsError(f"setting 'shadow.cache_mb': {s.cache_mb:g} MiB cannot hold one "
-                                f"{s.resolution}x{s.resolution} {s.bits}-bit cube map "
-                                f"({cube / 2**20:.1f} MiB); raise it or lower shadow.resolution")
+        limit = max(1, min(int(s.cache_mb * 2**20) // cube,
+                           io.ctx.info["GL_MAX_ARRAY_TEXTURE_LAYERS"] // 6))
         p = self.pool
         fits = p is not None and (p.resolution, p.bits) == (s.resolution, s.bits) and \
             min(wanted, limit) <= p.capacity <= limit
@@ -326,9 +323,7 @@ class ShadowStage(Stage):
 
 # -- shadow.path = auto -------------------------------------------------------------------
 def _cache_file() -> Path:
-    root = os.environ.get("RAWK_CACHE_DIR") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "rawk")
-    return Path(root) / "shadow_path.json"
+    return cache.folder() / "shadow_path.json"
 
 
 def calibrated_path(io, stage: ShadowStage) -> str:
@@ -336,11 +331,7 @@ def calibrated_path(io, stage: ShadowStage) -> str:
     reused at every resolution) with ~36k triangles on all faces at the
     resolution, remembered per GL_RENDERER (and driver version) in the user's cache."""
     key = f"{io.ctx.info['GL_RENDERER']} | {io.ctx.info['GL_VERSION']}"
-    path = _cache_file()
-    try:
-        known = json.loads(path.read_text())
-    except (OSError, ValueError):
-        known = {}
+    known = cache.read(_cache_file().name)
     if known.get(key) in PATHS:
         return known[key]
     from ..gpu_scene import DrawItem, bounding_sphere   # the sphere is freed at the next sync
@@ -369,12 +360,6 @@ def calibrated_path(io, stage: ShadowStage) -> str:
     io.gl.delete_query(q1)
     best = min(timings, key=timings.get)
     known[key] = best
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(known, indent=1))
-        os.replace(tmp, path)
-    except OSError:
-        pass   # an unwritable cache only means calibrating again next time
+    cache.write(_cache_file().name, known)
     stage.pool.slots[0].signature = ()
     return best
