@@ -324,7 +324,11 @@ def main(argv: list[str] | None = None) -> int:
     import warnings
 
     from .errors import RawkWarning
+    import logging
     debug = "--debug" in (sys.argv[1:] if argv is None else argv)
+    if not debug:   # trimesh logs tracebacks of what it falls back from (no scipy, say)
+        logging.getLogger("trimesh").addHandler(logging.NullHandler())
+        logging.getLogger("trimesh").propagate = False
     code = {SceneError: EXIT_SCENE, SettingsError: EXIT_SETTINGS, ContextError: EXIT_GPU}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

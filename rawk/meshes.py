@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import itertools
 import json
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -521,13 +522,24 @@ def _ply_faces(path: Path) -> int:
     return 0
 
 
+# An OBJ polygon of more vertices is refused: fanned into triangles it is thousands of
+# slivers around one vertex, which the normals and the render gain nothing from.
+OBJ_POLYGON_MAX = 4096
+_OBJ_LONG_FACE = re.compile(rb"\nf(?:[ \t]+[^\s]+){%d}" % (OBJ_POLYGON_MAX + 1))
+
+
 def _obj_faces(path: Path) -> int:
     count, tail = 0, b"\n"
     with path.open("rb") as f:
         while chunk := f.read(1 << 24):
             data = tail + chunk
-            count += data.count(b"\nf ") + data.count(b"\nf\t")
-            tail = data[-2:]  # a match may straddle two chunks
+            # The tail's faces were counted with the chunk before.
+            count += (data.count(b"\nf ") + data.count(b"\nf\t")
+                      - tail.count(b"\nf ") - tail.count(b"\nf\t"))
+            if _OBJ_LONG_FACE.search(data):
+                raise SceneError(f"has a polygon of more than {OBJ_POLYGON_MAX:,} vertices; "
+                                 "expected at most that many (split it into smaller faces)")
+            tail = data[-(1 << 20):]  # a long face may straddle two chunks
     return count
 
 

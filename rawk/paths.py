@@ -280,6 +280,7 @@ def write_real(encoded: Mapping[str, bytes]) -> dict[str, tuple[int, str]]:
                     os.unlink(name, dir_fd=dfd)
             except OSError:
                 pass
+        _remove_staged(staged)
         for dfd, part, _ in reversed(created):
             try:
                 os.rmdir(part, dir_fd=dfd)
@@ -287,16 +288,20 @@ def write_real(encoded: Mapping[str, bytes]) -> dict[str, tuple[int, str]]:
                 pass
         raise
     finally:
-        for dfd, tmp, _, backup in staged:
-            for leftover in (tmp, backup):
-                if leftover is not None:
-                    try:
-                        os.unlink(leftover, dir_fd=dfd)
-                    except OSError:
-                        pass
+        _remove_staged(staged)
         for fd in fds:
             os.close(fd)
     return sums
+
+
+def _remove_staged(staged) -> None:
+    for dfd, tmp, _, backup in staged:
+        for leftover in (tmp, backup):
+            if leftover is not None:
+                try:
+                    os.unlink(leftover, dir_fd=dfd)
+                except OSError:
+                    pass
 
 
 def _alive(pid: int) -> bool:

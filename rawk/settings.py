@@ -39,6 +39,11 @@ def _describe(meta: Mapping) -> str:
     return f"{kind} in [{meta['lo']:g}, {meta['hi']:g}]"
 
 
+def _shown(value: Any) -> str:
+    text = repr(value) if not isinstance(value, int) or value.bit_length() < 200 else "a huge integer"
+    return text if len(text) <= 80 else text[:60] + "..." + text[-17:]
+
+
 def _coerce(key: str, meta: Mapping, value: Any) -> Any:
     """Parse (strings from the CLI) and validate one value; raise with the valid range."""
     kind = meta["type"]
@@ -56,12 +61,12 @@ def _coerce(key: str, meta: Mapping, value: Any) -> Any:
             value = float(value)
             if not math.isfinite(value):
                 raise ValueError
-    except (TypeError, ValueError):
-        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):   # OverflowError: an int past float's range
+        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {_shown(value)}") from None
     if meta["choices"] is not None and value not in meta["choices"]:
-        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {value!r}")
+        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {_shown(value)}")
     if meta["lo"] is not None and not (meta["lo"] <= value <= meta["hi"]):
-        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {value!r}")
+        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {_shown(value)}")
     return value
 
 
