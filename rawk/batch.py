@@ -36,13 +36,14 @@ import json
 import math
 import multiprocessing
 import os
+import queue as queue_module
 import threading
 import time
 import warnings
 from collections import Counter, deque
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from multiprocessing.connection import Connection, wait
+from multiprocessing.connection import Connection
 from pathlib import Path, PurePosixPath
 from typing import Any, NoReturn
 
@@ -498,23 +499,26 @@ def _worker_main(conn: Connection, out_dir: Path | None, gpu: int | None,
         stop.set()
 
 
-def _receive(p: "_Process") -> tuple[list[FrameResult | RawkError], bool]:
-    """Every message waiting from a worker, and whether it is still alive."""
-    messages = []
-    try:
-        while p.conn.poll():
-            messages.append(p.conn.recv())
-    except (EOFError, OSError):
-        return messages, False
-    return messages, p.process.is_alive()
-
-
-@dataclass
+@dataclass(eq=False)   # one worker is equal only to itself
 class _Process:
     process: multiprocessing.process.BaseProcess
     conn: Connection
     device: int | None
     held: dict[int, Job]   # sent and not yet reported back, by job index
+    seen: float = 0.0      # when it last sent anything (time.monotonic)
+
+
+_GONE = object()   # a reader's last message: the worker's end of the pipe closed
+
+
+def _reader(p: _Process, inbox: "queue_module.Queue") -> None:
+    """Moves one worker's messages to the parent's inbox. A thread of its own, so a worker
+    stopped in the middle of a message blocks only this thread, until the worker is killed."""
+    try:
+        while True:
+            inbox.put((p, p.conn.recv()))
+    except (EOFError, OSError, ValueError):
+        inbox.put((p, _GONE))
 
 
 # Jobs a local worker holds: one drawing, one reading back, one waiting in the pipe so the
@@ -529,64 +533,69 @@ def _local(jobs: list[Job], out_dir: Path | None, workers: int,
     hung) and is killed, is replaced and its frames go back to the queue."""
     mp = multiprocessing.get_context("spawn")
     interval = min(1.0, timeout / 10)
-    seen: dict[int, float] = {}   # pid -> when it last sent anything
+    inbox: queue_module.Queue = queue_module.Queue()
 
     def start(device: int | None) -> _Process:
         ours, theirs = mp.Pipe()
         p = mp.Process(target=_worker_main, args=(theirs, out_dir, device, interval), daemon=True)
         p.start()
         theirs.close()
-        seen[p.pid] = time.monotonic()
-        return _Process(p, ours, device, {})
+        proc = _Process(p, ours, device, {}, time.monotonic())
+        threading.Thread(target=_reader, args=(proc, inbox), name="rawk-worker-reader",
+                         daemon=True).start()
+        return proc
+
+    def retire(p: _Process) -> None:
+        """A worker that is gone: its frames go back to the queue, a new worker takes its place."""
+        p.process.join()
+        p.conn.close()
+        procs.remove(p)
+        for job in p.held.values():
+            attempts[job.index] += 1
+            if attempts[job.index] >= MAX_ATTEMPTS:
+                raise RawkError(f"{job.where}: a worker died {MAX_ATTEMPTS} times while "
+                                f"rendering this frame (last exit code {p.process.exitcode})")
+        queue.extendleft(sorted(p.held.values(), key=lambda j: -j.index))
+        if queue:
+            procs.append(start(p.device))
 
     queue, attempts = deque(jobs), Counter()
     procs = [start(gpus[i % len(gpus)] if gpus else None) for i in range(min(workers, len(jobs)))]
+    killed: set[int] = set()
     try:
         while queue or any(p.held for p in procs):
             for p in procs:
-                while queue and len(p.held) < _LOCAL_DEPTH:
+                while queue and len(p.held) < _LOCAL_DEPTH and p.process.pid not in killed:
                     job = queue.popleft()
                     p.held[job.index] = job
                     try:
                         p.conn.send(job)
-                    except OSError:   # it died: its sentinel says so below
+                    except OSError:   # it died: its reader says so
                         break
-            now = time.monotonic()
-            due = min(seen[p.process.pid] + timeout for p in procs)
-            wait([p.conn for p in procs] + [p.process.sentinel for p in procs],
-                 timeout=max(0.0, due - now) + 0.05)
-            for p in list(procs):
-                results, alive = _receive(p)
-                now = time.monotonic()
-                if results:
-                    seen[p.process.pid] = now
-                for msg in results:
-                    if isinstance(msg, str):   # a heartbeat
-                        continue
-                    if isinstance(msg, RawkError):
-                        raise msg
+            due = min(p.seen + timeout for p in procs if p.process.pid not in killed) \
+                if len(killed) < len(procs) else time.monotonic() + timeout
+            try:
+                p, msg = inbox.get(timeout=max(0.0, due - time.monotonic()) + 0.05)
+            except queue_module.Empty:
+                p, msg = None, None
+            if p is not None and p in procs:
+                p.seen = time.monotonic()
+                if msg is _GONE:
+                    killed.discard(p.process.pid)
+                    retire(p)
+                elif isinstance(msg, RawkError):
+                    raise msg
+                elif not isinstance(msg, str):   # a frame; a str is a heartbeat
                     del p.held[msg.index]
                     yield msg
-                if alive and now - seen[p.process.pid] > timeout:
-                    warnings.warn(f"worker pid {p.process.pid} sent no heartbeat for "
+            now = time.monotonic()
+            for q in procs:
+                if q.process.pid not in killed and now - q.seen > timeout:
+                    warnings.warn(f"worker pid {q.process.pid} sent no heartbeat for "
                                   f"{timeout:g} s (stopped or hung): killed, its "
-                                  f"{len(p.held)} frame(s) go to another worker", RawkWarning)
-                    p.process.kill()
-                    alive = False
-                if alive:
-                    continue
-                p.process.join()
-                p.conn.close()
-                procs.remove(p)
-                for job in p.held.values():
-                    attempts[job.index] += 1
-                    if attempts[job.index] >= MAX_ATTEMPTS:
-                        raise RawkError(f"{job.where}: a worker died {MAX_ATTEMPTS} times while "
-                                        f"rendering this frame (last exit code "
-                                        f"{p.process.exitcode})")
-                queue.extendleft(sorted(p.held.values(), key=lambda j: -j.index))
-                if queue:
-                    procs.append(start(p.device))
+                                  f"{len(q.held)} frame(s) go to another worker", RawkWarning)
+                    killed.add(q.process.pid)
+                    q.process.kill()   # its reader then sees the pipe close
     finally:
         for p in procs:
             try:
