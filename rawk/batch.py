@@ -31,12 +31,14 @@ settings) and whose files all exist.
 from __future__ import annotations
 
 import difflib
+import functools
 import hashlib
 import json
 import math
 import multiprocessing
 import os
 import queue as queue_module
+import re
 import threading
 import time
 import warnings
@@ -114,9 +116,17 @@ class Job:
     settings: dict[str, Any]    # explicit settings: the batch's, then the line's
     width: int
     height: int
-    key: str                    # hash of the line, the scene file and the effective settings
+    # What ``key`` hashes: the line (with its size) and the canonical scene-file digest and
+    # effective settings, hashed when first asked for (100,000 lines are read faster).
+    line: dict[str, Any] = field(repr=False, compare=False)
+    key_tail: str = field(repr=False, compare=False)
     files: dict[str, str] = field(default_factory=dict)   # output key -> its real path
     root: str | None = None     # the folder every file the scene names must be in
+
+    @functools.cached_property
+    def key(self) -> str:
+        """Hash of the line, the scene file and the effective settings (the manifest's key)."""
+        return hashlib.sha256((_canonical(self.line) + self.key_tail).encode()).hexdigest()[:32]
 
 
 @dataclass
@@ -186,6 +196,7 @@ class _Reader:
                  out_dir: Path | None, root: str | Path | None = None) -> None:
         self.settings, self.width, self.height = settings, width, height
         self.base_dir, self.want_outputs, self.root = base_dir, out_dir is not None, root
+        self.base_str = str(base_dir)
         self.scenes: dict[str, tuple[Scene | None, str]] = {}   # key -> (scene, file digest)
         self.plan = None if out_dir is None else OutputPlan(out_dir)
         if self.plan is not None:   # the manifest is no job's to write, nor a folder of one
@@ -193,8 +204,10 @@ class _Reader:
         self.errors: list[RawkError] = []
         # Per distinct settings object of a line: (validated overrides, Settings); per
         # (settings, scene): the effective settings. 100,000 lines share a handful.
-        self._settings: dict[str, tuple[dict, Settings]] = {}
-        self._effective: dict[tuple[str, str], dict] = {}
+        self._settings: dict[str, tuple[dict, Settings, dict]] = {}
+        self._effective: dict[tuple[str, str], str] = {}
+        self._framed: dict[tuple[str, int, int], Camera] = {}
+        self._scene_paths: dict[str, str] = {}   # as the line names it -> resolved
 
     def add(self, index: int, where: str, data: Any) -> Job | None:
         try:
@@ -219,11 +232,11 @@ class _Reader:
                          (("width", self.width), ("height", self.height)))
         outputs, files = self.outputs(where, data)
         raw_settings = data.get("settings", {})
-        settings_key = _canonical(raw_settings)
+        settings_key = _canonical(raw_settings) if "settings" in data else "{}"
         if settings_key not in self._settings:
             overrides = validate_overrides(raw_settings, "settings")
-            self._settings[settings_key] = (overrides,
-                                            Settings(**{**self.settings.explicit, **overrides}))
+            settings = Settings(**{**self.settings.explicit, **overrides})
+            self._settings[settings_key] = (overrides, settings, dict(settings.explicit))
         settings = self._settings[settings_key][1]
         camera = data.get("camera", {})
         if not isinstance(camera, dict):
@@ -235,10 +248,14 @@ class _Reader:
 
         spec = data["scene"]
         if isinstance(spec, str):
-            check_text(spec, "scene", SceneError)
-            full = os.path.join(self.base_dir, spec)
-            spec = scene_key = (os.path.realpath(full) if self.root is None
-                                else confined(full, self.root, "scene file", SceneError))
+            resolved = self._scene_paths.get(spec)
+            if resolved is None:
+                check_text(spec, "scene", SceneError)
+                full = os.path.join(self.base_dir, spec)
+                resolved = (os.path.realpath(full) if self.root is None
+                            else confined(full, self.root, "scene file", SceneError))
+                self._scene_paths[spec] = resolved
+            spec = scene_key = resolved
         elif isinstance(spec, dict):
             scene_key = "inline:" + _digest(spec)
         else:
@@ -254,16 +271,26 @@ class _Reader:
         if scene is None:
             return None
         try:
-            _camera(scene, camera, width, height)
+            if camera:
+                base = scene.camera
+                if base is None:   # framing a scene costs its bounds: once per scene and shape
+                    base = self._framed.get((scene_key, width, height))
+                    if base is None:
+                        base = self._framed[(scene_key, width, height)] = \
+                            scene.frame_camera(aspect=width / height)
+                camera_from_spec(camera, base)
         except FieldError as e:
             _fail(f"camera.{e.field}{e.suffix}: {e.what}")
-        effective = self._effective.get((settings_key, scene_key))
-        if effective is None:
-            effective = _canonical(settings.layered(scene.settings or {}).as_dict())
-            self._effective[(settings_key, scene_key)] = effective
+        # The key is _digest(line, digest, effective); the part after the line is the same
+        # for every line of one scene and settings, so it is spelled out once.
+        tail = self._effective.get((settings_key, scene_key))
+        if tail is None:
+            effective = settings.layered(scene.settings or {}).as_dict()
+            tail = "\n" + _canonical(digest) + "\n" + _canonical(effective)
+            self._effective[(settings_key, scene_key)] = tail
         line = {**data, "width": width, "height": height}
-        return Job(index, where, spec, scene_key, str(self.base_dir), outputs, dict(camera),
-                   dict(settings.explicit), width, height, _digest(line, digest, effective), files,
+        return Job(index, where, spec, scene_key, self.base_str, outputs, camera,
+                   self._settings[settings_key][2], width, height, line, tail, files,
                    None if self.root is None else str(self.root))
 
     def size(self, data: dict, key: str, default: int) -> int:
@@ -282,23 +309,44 @@ class _Reader:
         if not found:
             listed = ", ".join(f"'{k}' ({' or '.join(t)})" for k, (_, t) in OUTPUTS.items())
             _fail(f"expected at least one output: {listed}")
+        normal = {}
         for key, rel in found.items():
             suffixes = OUTPUTS[key][1]
-            if not isinstance(rel, str) or PurePosixPath(rel).suffix.lower() not in suffixes:
+            if not isinstance(rel, str) or os.path.splitext(rel)[1].lower() not in suffixes:
                 _fail(f"{key}: expected a file name ending in {' or '.join(suffixes)}, "
                       f"got {show(repr(rel), 60)}")
-            check_text(rel, key, SceneError)
-            path = PurePosixPath(rel)
-            if path.is_absolute() or ".." in path.parts:
+            if "\0" in rel or not rel.isascii():
+                check_text(rel, key, SceneError)
+            parts = rel.split("/")
+            if rel.startswith("/") or ".." in parts:
                 _fail(f"{key}: expected a path inside the output folder (relative, no '..'), "
                       f"got {show(repr(rel))}")
+            # As the manifest names it: "a//b" and "./a/b" are "a/b" (PurePosixPath's
+            # spelling, without its cost where nothing needs it).
+            normal[key] = rel if "" not in parts and "." not in parts else str(PurePosixPath(rel))
         files = {}
-        for key, rel in found.items():
+        for key, rel in normal.items():
             try:
                 files[key] = self.plan.add(rel, where, key)
             except RawkError as e:   # the same file as, or the folder of, another output
                 raise SceneError(str(e)) from None
-        return {k: str(PurePosixPath(v)) for k, v in found.items()}, files
+        return normal, files
+
+
+_KEY_END = re.compile(r'"\s*:')
+
+
+def _keys(value: Any) -> int:
+    """How many keys the objects in ``value`` have, all levels (iterative: lines may nest)."""
+    count, stack = 0, [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, dict):
+            count += len(v)
+            stack.extend(x for x in v.values() if isinstance(x, (dict, list)))
+        elif isinstance(v, list):
+            stack.extend(x for x in v if isinstance(x, (dict, list)))
+    return count
 
 
 def _entries(source: str | Path | Iterable[Mapping]) -> tuple[list[tuple[str, Any]], Path | None]:
@@ -320,7 +368,11 @@ def _entries(source: str | Path | Iterable[Mapping]) -> tuple[list[tuple[str, An
         if not line.strip():
             continue
         try:
-            data = loads(line)
+            # The C parser, unless the line may repeat a key (which it would hide): there are
+            # at least as many '"' + ':' in the text as keys, equally many only if none repeats.
+            data = json.loads(line)
+            if _keys(data) != len(_KEY_END.findall(line)):
+                data = loads(line)
         except json.JSONDecodeError as e:
             data = SceneError(f"{shown}:{n}: invalid JSON: {e.msg} (column {e.colno})")
         except RecursionError:

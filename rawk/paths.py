@@ -120,6 +120,7 @@ class OutputPlan:
 
     def __init__(self, root: str | os.PathLike | None = None) -> None:
         self.root = None if root is None else _real(check_text(root, "output folder"))
+        self._prefix = None if root is None else self.root.rstrip("/") + "/"
         self.files: dict[str, str] = {}     # real path -> who named it
         self.folders: dict[str, str] = {}   # real folder of some output -> who named that output
         self._parents: dict[str, str] = {}  # user folder -> its real path (batches repeat them)
@@ -127,20 +128,34 @@ class OutputPlan:
     def add(self, path: str | os.PathLike, who: str, label: str | None = None) -> str:
         """The real path of output ``path``, which ``who`` writes (messages start with
         ``label``, default ``who``)."""
-        text = check_text(path, label or who)
-        if self.root is not None and not os.path.isabs(text):
-            text = os.path.join(self.root, text)
-        head, name = os.path.split(os.path.abspath(text))
         label = label or who
+        text = path if type(path) is str else os.fspath(path)
+        try:
+            if type(text) is not str or "\0" in text:
+                raise ValueError
+            os.fsencode(text)
+        except (ValueError, UnicodeEncodeError):
+            check_text(path, label)   # raises the message
+            raise
+        if self.root is not None and not text.startswith("/"):
+            parts = text.split("/")
+            if "." in parts or "" in parts or ".." in parts:
+                head, name = os.path.split(os.path.abspath(self._prefix + text))
+            else:   # normal already: spare abspath's cost (a batch has 100,000 of these)
+                rel, _, name = text.rpartition("/")
+                head = self._prefix + rel if rel else self.root
+        else:
+            head, name = os.path.split(os.path.abspath(text))
         if not name or name in (".", ".."):
             raise RawkError(f"{label}: {show(path)}: expected a file name")
-        if len(os.fsencode(name)) > NAME_MAX:
+        if len(name) * 4 > NAME_MAX and len(os.fsencode(name)) > NAME_MAX:
             raise RawkError(f"{label}: {show(path)}: the file name is longer than {NAME_MAX} bytes")
-        folder = self._parents.get(head)
-        if folder is None:
-            folder = self._parents[head] = self._folder(head, path, label)
-        real = os.path.join(folder, name)
-        if self.root is not None and not real.startswith(self.root.rstrip(os.sep) + os.sep):
+        known = self._parents.get(head)
+        if known is None:
+            known = self._parents[head] = self._folder(head, path, label)
+        folder, exists = known
+        real = folder + "/" + name if folder != "/" else "/" + name
+        if self.root is not None and not real.startswith(self._prefix):
             raise RawkError(f"{label}: {show(path)}: resolves to {show(real)}, outside the output "
                             f"folder {show(self.root)} (a symbolic link leads out of it)")
         if real in self.files:
@@ -148,12 +163,13 @@ class OutputPlan:
         if real in self.folders:
             raise RawkError(f"{label}: {show(path)} is a folder of what {self.folders[real]} writes")
         try:
-            st = os.lstat(real)
+            # In a folder that does not exist yet there is nothing to replace.
+            st = os.lstat(real) if exists else None
         except FileNotFoundError:
-            pass
+            st = None
         except OSError as e:
             raise RawkError(f"{label}: {show(path)}: cannot write ({e.strerror or e})") from None
-        else:
+        if st is not None:
             if not stat.S_ISREG(st.st_mode):
                 raise RawkError(f"{label}: {show(path)}: expected a regular file to replace, found "
                                 f"{_kind(st.st_mode)}")
@@ -170,7 +186,8 @@ class OutputPlan:
         self.files[real] = who
         return real
 
-    def _folder(self, head: str, path, who: str) -> str:
+    def _folder(self, head: str, path, who: str) -> tuple[str, bool]:
+        """The real path of an output's folder, and whether it exists."""
         folder = _real(head)
         # The part that exists must be folders; what is missing is created when writing.
         probe = folder
@@ -189,7 +206,7 @@ class OutputPlan:
                 raise RawkError(f"{who}: {show(path)}: {show(probe)} is {_kind(st.st_mode)}, "
                                 "not a folder")
             break
-        return folder
+        return folder, probe == folder
 
 
 def _temp_name() -> str:

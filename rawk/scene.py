@@ -112,7 +112,9 @@ def _number(lo: float | None = None, hi: float | None = None, *,
         desc = "a finite number"
 
     def check(value: Any) -> float:
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        # float and int first: the ABC check is slow, and 100,000 job lines meet this often.
+        if type(value) not in (float, int) and (isinstance(value, (bool, np.bool_))
+                                                or not isinstance(value, numbers.Real)):
             raise _Invalid(f"expected {desc}, got {_show(value)}")
         try:
             x = float(value)
@@ -579,15 +581,17 @@ class Camera(Versioned):
         if v["K"] is not None and v["projection"] != "perspective":
             raise _Invalid("expected no K with an orthographic projection (K is a pinhole's)",
                            field="K")
-        forward = np.subtract(v["target"], v["position"])
-        if not np.any(forward):
+        # Plain float arithmetic: numpy's overhead on 3-vectors dominated validating job lines.
+        fx, fy, fz = (t - p for t, p in zip(v["target"], v["position"]))
+        if not (fx or fy or fz):
             raise _Invalid(f"expected a point different from position, got {_show(v['target'])}",
                            field="target")
-        up = np.asarray(v["up"])
-        if not np.any(up):
+        ux, uy, uz = v["up"]
+        if not (ux or uy or uz):
             raise _Invalid("expected a non-zero direction, got [0, 0, 0]", field="up")
-        sine = np.linalg.norm(np.cross(forward, up)) / np.linalg.norm(forward) / np.linalg.norm(up)
-        if sine < 1e-6:
+        cross = math.hypot(fy * uz - fz * uy, fz * ux - fx * uz, fx * uy - fy * ux)
+        sine = cross / math.hypot(fx, fy, fz) / math.hypot(ux, uy, uz)
+        if not sine >= 1e-6:
             raise _Invalid(f"expected a direction not parallel to the view direction "
                            f"(target - position), got {_show(v['up'])}", field="up")
 
@@ -709,11 +713,22 @@ def camera_from_spec(spec: Mapping[str, Any], base: Camera | None = None) -> Cam
         except _Invalid as e:
             raise FieldError("camera", "cam_to_world", e.what, e.suffix) from None
         spec.update(position=position, target=target, up=up)
-    fields = {} if base is None else {k: getattr(base, k) for k in Camera._fields}
     # A base's intrinsics do not carry over to an orthographic camera, nor past a new fov_y.
-    if spec.get("projection") == "orthographic" or ("fov_y" in spec and "K" not in spec):
-        fields.pop("K", None)
-    fields.update(spec)
+    drop_k = spec.get("projection") == "orthographic" or ("fov_y" in spec and "K" not in spec)
+    if base is not None:
+        # A copy of the (valid) base with only the given keys validated: a batch of 100,000
+        # job lines builds one camera per line.
+        unknown = [k for k in spec if k not in Camera._fields]
+        if unknown:
+            raise FieldError("Camera", unknown[0], f"unknown camera field; expected one of "
+                             f"{', '.join(CAMERA_KEYS)}")
+        camera = object.__new__(Camera)
+        object.__setattr__(camera, "version", 0)
+        for k in Camera._fields:
+            object.__setattr__(camera, k, getattr(base, k))
+        camera.update(**({"K": None} if drop_k and "K" not in spec else {}), **spec)
+        return camera
+    fields = dict(spec)
     for key in ("position", "target"):
         if key not in fields:
             raise SceneError(f"camera: missing required key '{key}' (or give 'cam_to_world')")
