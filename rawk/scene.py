@@ -129,9 +129,12 @@ def _number(lo: float | None = None, hi: float | None = None, *,
         return x
 
     check.desc = desc
+    # Without a bound of its own, a number is bounded by float32's range (the GPU's).
     check.schema = {"type": "number",
-                    **({} if lo is None else {"exclusiveMinimum" if lo_open else "minimum": lo}),
-                    **({} if hi is None else {"exclusiveMaximum" if hi_open else "maximum": hi})}
+                    **({"minimum": -FLOAT32_MAX} if lo is None else
+                       {"exclusiveMinimum" if lo_open else "minimum": lo}),
+                    **({"maximum": FLOAT32_MAX} if hi is None else
+                       {"exclusiveMaximum" if hi_open else "maximum": hi})}
     return check
 
 

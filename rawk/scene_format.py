@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any, NamedTuple
 
 from rawk import batch, meshes, scene
-from rawk.scene import Camera, Material, MeshInstance, Scene
+from rawk.scene import FLOAT32_MAX, Camera, Material, MeshInstance, Scene
 from rawk.settings import Settings, options
 
 __all__ = ["DOC", "SCHEMA_DIR", "job_schema", "render_doc", "scene_schema", "tables", "write"]
@@ -185,8 +185,8 @@ def _job_rows() -> list[Row]:
         **{key: _output_schema(suffixes) for key, (_, suffixes) in batch.OUTPUTS.items()},
         "camera": {"$ref": "#/$defs/camera_overrides"},
         "settings": {"$ref": "#/$defs/settings"},
-        "width": {"type": "integer", "minimum": 1},
-        "height": {"type": "integer", "minimum": 1},
+        "width": {"type": "integer", "minimum": 1, "maximum": batch.MAX_SIZE},
+        "height": {"type": "integer", "minimum": 1, "maximum": batch.MAX_SIZE},
     }
     defaults = {"camera": ({}, False), "settings": ({}, False),
                 **{k: (f"the batch's `--{k}` ({sizes[k].default} unless given)", True)
@@ -343,6 +343,9 @@ def describe(schema: dict, plural: bool = False) -> str:
             return f"non-zero {word}"
         lo = schema.get("minimum", schema.get("exclusiveMinimum"))
         hi = schema.get("maximum", schema.get("exclusiveMaximum"))
+        # float32's range bounds every number (said once, under the format's rules).
+        lo = None if lo == -FLOAT32_MAX else lo
+        hi = None if hi == FLOAT32_MAX else hi
         if lo is not None and hi is not None:
             return (f"{word} in {'(' if 'exclusiveMinimum' in schema else '['}{lo:g}, {hi:g}"
                     f"{')' if 'exclusiveMaximum' in schema else ']'}")
