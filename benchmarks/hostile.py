@@ -64,13 +64,18 @@ print(before, peak, message, sep='\\n')
 """
 
 
-def memory(mib: float, folder: Path) -> dict:
-    """A scene file of ``mib`` MiB: a list of small lists under an unknown key."""
+def memory(mib: float, folder: Path, kind: str) -> dict:
+    """A scene file of ``mib`` MiB under an unknown key: ``lists``, many small lists (the most
+    objects per byte), or ``values``, as many small lists as the value cap lets through and
+    the rest one long string."""
     path = folder / f"junk{mib}.json"
-    n = int(mib * 2**20 / len("[0.5, 1],"))
+    from rawk.scene import MAX_JSON_VALUES
+    n = int(mib * 2**20 / len("[0.5, 1],")) if kind == "lists" else MAX_JSON_VALUES // 2 - 10
     with open(path, "w") as f:
         f.write('{"rawk_scene": 1, "junk": [')
         f.write(",".join(["[0.5, 1]"] * n))
+        if kind == "values":
+            f.write(', "' + "x" * max(0, int(mib * 2**20) - 9 * n) + '"')
         f.write("]}")
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, "-c", _CHILD, str(path)], capture_output=True, text=True,
@@ -78,7 +83,7 @@ def memory(mib: float, folder: Path) -> dict:
     before, peak = int(out[0]), int(out[1])
     size = path.stat().st_size
     path.unlink()
-    return {"what": "junk scene file", "file_mib": round(size / 2**20, 1),
+    return {"what": f"junk scene file ({kind})", "file_mib": round(size / 2**20, 1),
             "peak_rss_mib": round(peak / 2**20, 1), "load_rss_mib": round((peak - before) / 2**20, 1),
             "load_rss_per_file_byte": round((peak - before) / size, 1),
             "seconds": round(time.perf_counter() - t0, 2), "error": out[2]}
@@ -119,7 +124,8 @@ def main() -> None:
         folder = Path(tmp)
         print(json.dumps(validation(args.lines, folder)), flush=True)
         for mib in args.mib:
-            print(json.dumps(memory(mib, folder)), flush=True)
+            for kind in ("lists", "values"):
+                print(json.dumps(memory(mib, folder, kind)), flush=True)
         print(json.dumps(heartbeat(args.timeout, folder)), flush=True)
 
 

@@ -54,11 +54,11 @@ from tqdm import tqdm
 from .errors import ContextError, RawkError, RawkWarning, SceneError, SettingsError, install_hint
 from .devices import Choice, egl_device_for
 from .outputs import DEPTH_PNG_SCALE, FILE_TYPES, encode, for_file
-from .paths import (OutputPlan, check_text, confined, file_digest, read_regular,
+from .paths import (OutputPlan, check_text, confined, file_digest, open_regular, read_regular,
                     remove_stale_temporaries, show, write_real)
 from .renderer import OUTPUTS as FRAME_OUTPUTS, Frame, Renderer
-from .scene import (_MAX_SCENE_FILE_BYTES, CAMERA_KEYS, Camera, FieldError, Scene, _JsonObject,
-                    camera_from_spec)
+from .scene import (_MAX_SCENE_FILE_BYTES, CAMERA_KEYS, MAX_JSON_VALUES, Camera, FieldError,
+                    Scene, _JsonObject, camera_from_spec)
 from .settings import Settings, validate_overrides
 
 __all__ = ["MANIFEST", "FrameResult", "Job", "read_jobs", "render_many"]
@@ -96,8 +96,11 @@ _MAX_LISTED = 20   # invalid lines listed in one error
 # A job's width and height: larger is refused when the jobs are read, not when the frame is
 # reached (GPUs' GL_MAX_VIEWPORT_DIMS is at most 32768).
 MAX_SIZE = 32768
-# Jobs files are read whole: 100,000 lines of a few hundred bytes are ~30 MiB.
+# Jobs files are read a line at a time: 100,000 lines of a few hundred bytes are ~30 MiB.
+# A line's parsed objects take some 20 times its bytes; an inline scene is small (its meshes
+# are files), so a line of more is junk.
 MAX_JOBS_FILE_BYTES = 512 * 2**20
+MAX_JOB_LINE_BYTES = 16 * 2**20
 # A local worker that sends no heartbeat for this long is stopped or hung: it is killed and
 # its frames go to the other workers. Heartbeats come every WORKER_TIMEOUT / 10 s or faster.
 WORKER_TIMEOUT = 60.0
@@ -202,6 +205,7 @@ class _Reader:
         if self.plan is not None:   # the manifest is no job's to write, nor a folder of one
             self.manifest = self.plan.add(MANIFEST, f"the batch's {MANIFEST}")
         self.errors: list[RawkError] = []
+        self.error_count = 0
         # Per distinct settings object of a line: (validated overrides, Settings); per
         # (settings, scene): the effective settings. 100,000 lines share a handful.
         self._settings: dict[str, tuple[dict, Settings, dict]] = {}
@@ -213,8 +217,14 @@ class _Reader:
         try:
             return self.job(index, where, data)
         except (RawkError, OSError) as e:
-            self.errors.append(_located(e, where))
+            self.error(_located(e, where))
             return None
+
+    def error(self, e: RawkError) -> None:
+        """Keep the first errors to list (a million junk lines would not fit), count all."""
+        self.error_count += 1
+        if len(self.errors) < _MAX_LISTED:
+            self.errors.append(e)
 
     def job(self, index: int, where: str, data: Any) -> Job | None:
         if not isinstance(data, dict):
@@ -349,38 +359,47 @@ def _keys(value: Any) -> int:
     return count
 
 
-def _entries(source: str | Path | Iterable[Mapping]) -> tuple[list[tuple[str, Any]], Path | None]:
-    """(where, parsed line) of every job, and the jobs file's folder (None for a list)."""
+def _entries(source: str | Path | Iterable[Mapping]) -> tuple[Iterator[tuple[str, Any]], Path | None]:
+    """(where, parsed line) of every job, one at a time (a line is parsed when the one before
+    it is validated, so memory holds the jobs, not the file), and the jobs file's folder
+    (None for a list)."""
     if not isinstance(source, (str, Path)):
-        return [(f"jobs[{i}]", data) for i, data in enumerate(source)], None
-    shown = show(source)
-    raw = read_regular(source, "jobs file", MAX_JOBS_FILE_BYTES, SceneError)
-    try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as e:
-        line = raw.count(b"\n", 0, e.start) + 1
-        raise SceneError(f"{shown}:{line}: expected UTF-8 JSON lines, found an invalid byte at "
-                         f"offset {e.start}") from None
-    del raw
-    entries = []
+        return ((f"jobs[{i}]", data) for i, data in enumerate(source)), None
+    f = open_regular(source, "jobs file", MAX_JOBS_FILE_BYTES, SceneError)
+    return _lines(f, show(source)), Path(source).parent
+
+
+def _lines(f, shown: str) -> Iterator[tuple[str, Any]]:
     loads = json.JSONDecoder(object_pairs_hook=_JsonObject.from_pairs).decode
-    for n, line in enumerate(text.splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            # The C parser, unless the line may repeat a key (which it would hide): there are
-            # at least as many '"' + ':' in the text as keys, equally many only if none repeats.
-            data = json.loads(line)
-            if _keys(data) != len(_KEY_END.findall(line)):
-                data = loads(line)
-        except json.JSONDecodeError as e:
-            data = SceneError(f"{shown}:{n}: invalid JSON: {e.msg} (column {e.colno})")
-        except RecursionError:
-            data = SceneError(f"{shown}:{n}: invalid JSON: nested too deeply")
-        except ValueError as e:   # an integer past Python's digit limit
-            data = SceneError(f"{shown}:{n}: invalid JSON: {show(e, 100)}")
-        entries.append((f"{shown}:{n}", data))
-    return entries, Path(source).parent
+    with f:
+        for n, raw in enumerate(f, 1):
+            where = f"{shown}:{n}"
+            if len(raw) > MAX_JOB_LINE_BYTES or raw.count(b",") > MAX_JSON_VALUES:
+                yield where, SceneError(f"{where}: a job line of {len(raw) / 2**20:.1f} MiB; "
+                                        f"expected at most {MAX_JOB_LINE_BYTES // 2**20} MiB "
+                                        f"and {MAX_JSON_VALUES:,} values")
+                continue
+            try:
+                line = raw.decode("utf-8-sig" if n == 1 else "utf-8")
+            except UnicodeDecodeError as e:   # binary: not a jobs file at all
+                raise SceneError(f"{where}: expected UTF-8 JSON lines, found an invalid byte "
+                                 f"at column {e.start + 1}") from None
+            if not line.strip():
+                continue
+            try:
+                # The C parser, unless the line may repeat a key (which it would hide): there
+                # are at least as many '"' + ':' in the text as keys, as many only if none
+                # repeats.
+                data = json.loads(line)
+                if _keys(data) != len(_KEY_END.findall(line)):
+                    data = loads(line)
+            except json.JSONDecodeError as e:
+                data = SceneError(f"{where}: invalid JSON: {e.msg} (column {e.colno})")
+            except RecursionError:
+                data = SceneError(f"{where}: invalid JSON: nested too deeply")
+            except ValueError as e:   # an integer past Python's digit limit
+                data = SceneError(f"{where}: invalid JSON: {show(e, 100)}")
+            yield where, data
 
 
 def read_jobs(source: str | Path | Iterable[Mapping], *, width: int = 1280, height: int = 720,
@@ -406,11 +425,11 @@ def read_jobs(source: str | Path | Iterable[Mapping], *, width: int = 1280, heig
     jobs = []
     for where, data in entries:
         if isinstance(data, RawkError):
-            reader.errors.append(data)
+            reader.error(data)
         elif (job := reader.add(len(jobs), where, data)) is not None:
             jobs.append(job)
     if reader.errors:
-        first, n = reader.errors[0], len(reader.errors)
+        first, n = reader.errors[0], reader.error_count
         lines = [str(e) for e in reader.errors[:_MAX_LISTED]]
         if n > _MAX_LISTED:
             lines.append(f"... and {n - _MAX_LISTED} more invalid jobs")

@@ -49,10 +49,10 @@ def _kind(mode: int) -> str:
             else "a special file")
 
 
-def read_regular(path: str | os.PathLike, what: str, limit: int, error=RawkError) -> bytes:
-    """The bytes of a regular file of at most ``limit`` bytes. FIFOs, devices and folders are
-    refused at once (opened non-blocking, checked before any read), so nothing hangs and
-    nothing unbounded is read."""
+def open_regular(path: str | os.PathLike, what: str, limit: int, error=RawkError):
+    """A binary file object of a regular file of at most ``limit`` bytes. FIFOs, devices and
+    folders are refused at once (opened non-blocking, checked before any read), so nothing
+    hangs and nothing unbounded is read."""
     text = check_text(path, what, error)
     try:
         fd = os.open(text, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
@@ -67,20 +67,23 @@ def read_regular(path: str | os.PathLike, what: str, limit: int, error=RawkError
         if st.st_size > limit:
             raise error(f"{show(text)}: {what} is {st.st_size / 2**20:.1f} MiB, expected at most "
                         f"{limit / 2**20:g} MiB")
-        chunks, left = [], limit + 1   # a file that grows while read is still bounded
-        while left > 0:
-            chunk = os.read(fd, min(left, 1 << 20))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            left -= len(chunk)
-        if left <= 0:
-            raise error(f"{show(text)}: {what} is larger than {limit / 2**20:g} MiB")
-        return b"".join(chunks)
-    except OSError as e:
-        raise error(f"{show(text)}: cannot read {what} ({e.strerror or e})") from None
-    finally:
+        os.set_blocking(fd, True)
+        return os.fdopen(fd, "rb")
+    except BaseException:
         os.close(fd)
+        raise
+
+
+def read_regular(path: str | os.PathLike, what: str, limit: int, error=RawkError) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes (see :func:`open_regular`)."""
+    with open_regular(path, what, limit, error) as f:
+        try:
+            data = f.read(limit + 1)   # a file that grows while read is still bounded
+        except OSError as e:
+            raise error(f"{show(path)}: cannot read {what} ({e.strerror or e})") from None
+    if len(data) > limit:
+        raise error(f"{show(path)}: {what} is larger than {limit / 2**20:g} MiB")
+    return data
 
 
 def check_regular(path: str | os.PathLike, what: str, error=RawkError) -> None:

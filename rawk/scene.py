@@ -64,6 +64,10 @@ def last_stamp() -> int:
 # Scene files this large are certainly not hand-written scenes; refuse before parsing.
 _MAX_SCENE_FILE_BYTES = 64 * 2**20
 _MAX_TEXTURE_FILE_BYTES = 256 * 2**20
+# Parsed, a JSON value takes some 40 to 100 bytes: a file of more values than this is junk
+# (meshes belong in model files), refused before parsing, so loading stays within a few
+# hundred MiB whatever the file holds. Counted as commas: at least one per value but one.
+MAX_JSON_VALUES = 2_000_000
 # The GPU path is float32: a number past this is inf there.
 FLOAT32_MAX = float(np.finfo(np.float32).max)
 
@@ -1220,6 +1224,9 @@ class Scene(Versioned):
         if root is not None:
             path = confined(path, root, "scene file", SceneError)
         raw = read_regular(path, "scene file", _MAX_SCENE_FILE_BYTES, SceneError)
+        if raw.count(b",") > MAX_JSON_VALUES:
+            raise SceneError(f"{src}: more than {MAX_JSON_VALUES:,} JSON values; expected a "
+                             "scene (meshes belong in model files, which paths name)")
         data = parse_json(raw, src)
         del raw
         return cls.from_dict(data, base_dir=Path(path).parent, source=src, root=root)
@@ -1340,10 +1347,10 @@ class _Loader:
             self.fail(path + e.suffix, e.what)
 
     def scan(self, data: Any) -> None:
-        """Reject NaN/Infinity and duplicate keys anywhere (iterative: JSON may nest deeply).
-        A value's JSON path is spelled out only when it is reported: each stack entry holds
-        its parent's entry and its key, so a file of millions of elements costs no strings."""
-        stack: list[tuple[Any, Any]] = [(data, None)]
+        """Reject NaN/Infinity and duplicate keys anywhere. Depth first with one iterator per
+        open container (JSON may nest deeply, and memory stays that of the nesting, not of the
+        elements); a value's JSON path is spelled out only when it is reported, from the
+        chain of (parent, key) links."""
 
         def spell(node) -> str:
             keys = []
@@ -1355,18 +1362,28 @@ class _Loader:
                 out = f"{out}[{key}]" if isinstance(key, int) else _key_path(out, show(key, 60))
             return out
 
-        while stack:
-            value, where = stack.pop()
-            if isinstance(value, float) and not math.isfinite(value):
-                self.fail(spell(where), f"expected a finite number, got {_show(value)}")
-            elif isinstance(value, dict):
+        def children(value, where):
+            if isinstance(value, dict):
                 for key in getattr(value, "duplicates", ()):
                     self.fail(spell((where, key)), "duplicate key; expected each key once")
-                stack.extend((v, (where, k)) for k, v in value.items()
-                             if isinstance(v, (float, dict, list)))
-            elif isinstance(value, list):
-                stack.extend((v, (where, i)) for i, v in enumerate(value)
-                             if isinstance(v, (float, dict, list)))
+                return ((v, (where, k)) for k, v in value.items())
+            return ((v, (where, i)) for i, v in enumerate(value))
+
+        if isinstance(data, float) and not math.isfinite(data):
+            self.fail("$", f"expected a finite number, got {_show(data)}")
+        if not isinstance(data, (dict, list)):
+            return
+        stack = [children(data, None)]
+        while stack:
+            for value, where in stack[-1]:
+                if isinstance(value, float):
+                    if not math.isfinite(value):
+                        self.fail(spell(where), f"expected a finite number, got {_show(value)}")
+                elif isinstance(value, (dict, list)):
+                    stack.append(children(value, where))
+                    break
+            else:
+                stack.pop()
 
     def sequence(self, value: Any, path: str) -> list:
         if not isinstance(value, list):
@@ -1374,8 +1391,13 @@ class _Loader:
         return value
 
     def scene(self, data: Any) -> Scene:
+        # The top level's keys first: junk under an unknown key is refused without a walk.
+        if isinstance(data, dict):
+            for key in getattr(data, "duplicates", ()):
+                self.fail(_key_path("$", show(key, 60)), "duplicate key; expected each key once")
+        self.object(data, "$", required=("rawk_scene",), optional=_TOP_KEYS[1:])
         self.scan(data)
-        top = self.object(data, "$", required=("rawk_scene",), optional=_TOP_KEYS[1:])
+        top = data
         version = top["rawk_scene"]
         if type(version) is not int or version != 1:
             self.fail("$.rawk_scene",
