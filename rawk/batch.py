@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import difflib
 import functools
+import gc
 import hashlib
 import json
 import math
@@ -322,7 +323,8 @@ class _Reader:
         normal = {}
         for key, rel in found.items():
             suffixes = OUTPUTS[key][1]
-            if not isinstance(rel, str) or os.path.splitext(rel)[1].lower() not in suffixes:
+            dot = rel.rfind(".") if isinstance(rel, str) else -1   # os.path.splitext's suffix
+            if dot < 0 or dot <= rel.rfind("/") + 1 or rel[dot:].lower() not in suffixes:
                 _fail(f"{key}: expected a file name ending in {' or '.join(suffixes)}, "
                       f"got {show(repr(rel), 60)}")
             if "\0" in rel or not rel.isascii():
@@ -337,7 +339,7 @@ class _Reader:
         files = {}
         for key, rel in normal.items():
             try:
-                files[key] = self.plan.add(rel, where, key)
+                files[key] = self.plan.add(rel, where, key, normal=True)
             except RawkError as e:   # the same file as, or the folder of, another output
                 raise SceneError(str(e)) from None
         return normal, files
@@ -348,14 +350,17 @@ _KEY_END = re.compile(r'"\s*:')
 
 def _keys(value: Any) -> int:
     """How many keys the objects in ``value`` have, all levels (iterative: lines may nest)."""
+    if type(value) is not dict and type(value) is not list:
+        return 0
     count, stack = 0, [value]
     while stack:
         v = stack.pop()
-        if isinstance(v, dict):
+        if type(v) is dict:
             count += len(v)
-            stack.extend(x for x in v.values() if isinstance(x, (dict, list)))
-        elif isinstance(v, list):
-            stack.extend(x for x in v if isinstance(x, (dict, list)))
+            v = v.values()
+        for x in v:
+            if type(x) is dict or type(x) is list:
+                stack.append(x)
     return count
 
 
@@ -423,11 +428,19 @@ def read_jobs(source: str | Path | Iterable[Mapping], *, width: int = 1280, heig
     out_dir = None if outputs is False else Path("." if outputs is True else outputs)
     reader = _Reader(settings, width, height, Path(base_dir or folder or "."), out_dir, root)
     jobs = []
-    for where, data in entries:
-        if isinstance(data, RawkError):
-            reader.error(data)
-        elif (job := reader.add(len(jobs), where, data)) is not None:
-            jobs.append(job)
+    # Parsed lines are trees without cycles: the cycle collector, run again and again as
+    # 100,000 of them pile up, would only cost time (a tenth of it).
+    collecting = gc.isenabled()
+    gc.disable()
+    try:
+        for where, data in entries:
+            if isinstance(data, RawkError):
+                reader.error(data)
+            elif (job := reader.add(len(jobs), where, data)) is not None:
+                jobs.append(job)
+    finally:
+        if collecting:
+            gc.enable()
     if reader.errors:
         first, n = reader.errors[0], reader.error_count
         lines = [str(e) for e in reader.errors[:_MAX_LISTED]]

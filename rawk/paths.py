@@ -128,21 +128,23 @@ class OutputPlan:
         self.folders: dict[str, str] = {}   # real folder of some output -> who named that output
         self._parents: dict[str, str] = {}  # user folder -> its real path (batches repeat them)
 
-    def add(self, path: str | os.PathLike, who: str, label: str | None = None) -> str:
+    def add(self, path: str | os.PathLike, who: str, label: str | None = None,
+            normal: bool = False) -> str:
         """The real path of output ``path``, which ``who`` writes (messages start with
-        ``label``, default ``who``)."""
+        ``label``, default ``who``). ``normal``: the caller checked that ``path`` is a
+        relative path of names (no NUL, no '', '.' or '..' parts)."""
         label = label or who
         text = path if type(path) is str else os.fspath(path)
-        try:
-            if type(text) is not str or "\0" in text:
-                raise ValueError
-            os.fsencode(text)
-        except (ValueError, UnicodeEncodeError):
-            check_text(path, label)   # raises the message
-            raise
+        if not normal:
+            try:
+                if type(text) is not str or "\0" in text:
+                    raise ValueError
+                os.fsencode(text)
+            except (ValueError, UnicodeEncodeError):
+                check_text(path, label)   # raises the message
+                raise
         if self.root is not None and not text.startswith("/"):
-            parts = text.split("/")
-            if "." in parts or "" in parts or ".." in parts:
+            if not normal and any(p in ("", ".", "..") for p in text.split("/")):
                 head, name = os.path.split(os.path.abspath(self._prefix + text))
             else:   # normal already: spare abspath's cost (a batch has 100,000 of these)
                 rel, _, name = text.rpartition("/")

@@ -368,7 +368,8 @@ class Versioned:
             for name, value in values.items():
                 field = name
                 new[name] = self._fields[name](value)
-            self._check({**{k: getattr(self, k) for k in self._fields if k not in new}, **new})
+            self._check({**{k: getattr(self, k) for k in self._fields if k not in new}, **new}
+                        if len(new) < len(self._fields) else new)
         except _Invalid as e:
             raise FieldError(owner, e.field or field, e.what, e.suffix) from None
         for name, value in new.items():
@@ -589,7 +590,8 @@ class Camera(Versioned):
             raise _Invalid("expected no K with an orthographic projection (K is a pinhole's)",
                            field="K")
         # Plain float arithmetic: numpy's overhead on 3-vectors dominated validating job lines.
-        fx, fy, fz = (t - p for t, p in zip(v["target"], v["position"]))
+        t, p = v["target"], v["position"]
+        fx, fy, fz = t[0] - p[0], t[1] - p[1], t[2] - p[2]
         if not (fx or fy or fz):
             raise _Invalid(f"expected a point different from position, got {_show(v['target'])}",
                            field="target")
@@ -730,9 +732,7 @@ def camera_from_spec(spec: Mapping[str, Any], base: Camera | None = None) -> Cam
             raise FieldError("Camera", unknown[0], f"unknown camera field; expected one of "
                              f"{', '.join(CAMERA_KEYS)}")
         camera = object.__new__(Camera)
-        object.__setattr__(camera, "version", 0)
-        for k in Camera._fields:
-            object.__setattr__(camera, k, getattr(base, k))
+        camera.__dict__.update(base.__dict__)   # its version is stamped anew by update()
         camera.update(**({"K": None} if drop_k and "K" not in spec else {}), **spec)
         return camera
     fields = dict(spec)
