@@ -132,8 +132,8 @@ def _parser() -> argparse.ArgumentParser:
                    "scenes that others send")
     j.add_argument("--worker-timeout", type=float, default=None, metavar="SECONDS",
                    help="a local worker that sends no heartbeat for this long (stopped, or hung "
-                   "in the driver) is killed and its frames go to the others (default: "
-                   "%(default)s -> rawk.batch.WORKER_TIMEOUT, 60 s)")
+                   "in the driver) is killed and its frames go to the others (default 60; "
+                   "heartbeats come every second)")
     j.add_argument("--width", type=_positive, default=1280, help="frame width of jobs that give none")
     j.add_argument("--height", type=_positive, default=720, help="frame height of jobs that give none")
     j.add_argument("--preset", help="fast | balanced | reference (under each job's settings)")
