@@ -255,13 +255,14 @@ def _umask() -> int:
 def write_real(encoded: Mapping[str, bytes]) -> dict[str, tuple[int, str]]:
     """Write each ``real path -> bytes`` (paths from :class:`OutputPlan`): every file to a
     temporary beside it, then each moved into place; a failure anywhere puts back the files
-    that were there and removes the folders it made, so all appear or none do. Returns each
-    path's (size, sha256)."""
+    that were there (kept through a hard link until then; on a file system without hard
+    links a file already replaced stays new, whole) and removes the folders it made, so all
+    appear or none do. Returns each path's (size, sha256)."""
     mode = 0o666 & ~_umask()
     created: list[tuple[int, str, str]] = []
     fds: list[int] = []
-    staged: list[tuple[int, str, str, str | None]] = []   # (folder fd, temp, name, backup)
-    placed: list[tuple[int, str, str | None]] = []
+    staged: list[tuple[int, str, str, str | None, bool]] = []   # fd, temp, name, backup, existed
+    placed: list[tuple[int, str, str | None, bool]] = []
     sums = {}
     try:
         for real, data in encoded.items():
@@ -278,7 +279,7 @@ def write_real(encoded: Mapping[str, bytes]) -> dict[str, tuple[int, str]]:
             tmp = _temp_name()
             fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW | os.O_CLOEXEC,
                          mode, dir_fd=dfd)
-            staged.append((dfd, tmp, name, None))
+            staged.append((dfd, tmp, name, None, exists))
             with os.fdopen(fd, "wb") as f:
                 f.write(data)
             backup = None
@@ -288,18 +289,19 @@ def write_real(encoded: Mapping[str, bytes]) -> dict[str, tuple[int, str]]:
                     os.link(name, backup, src_dir_fd=dfd, dst_dir_fd=dfd, follow_symlinks=False)
                 except OSError:
                     backup = None
-            staged[-1] = (dfd, tmp, name, backup)
+            staged[-1] = (dfd, tmp, name, backup, exists)
             sums[real] = (len(data), hashlib.sha256(data).hexdigest())
-        for dfd, tmp, name, backup in staged:
+        for dfd, tmp, name, backup, existed in staged:
             os.replace(tmp, name, src_dir_fd=dfd, dst_dir_fd=dfd)
-            placed.append((dfd, name, backup))
+            placed.append((dfd, name, backup, existed))
     except BaseException:
-        for dfd, name, backup in reversed(placed):
+        for dfd, name, backup, existed in reversed(placed):
             try:
                 if backup is not None:
                     os.replace(backup, name, src_dir_fd=dfd, dst_dir_fd=dfd)
-                else:
+                elif not existed:
                     os.unlink(name, dir_fd=dfd)
+                # else: no link to the old file could be made; the new one is whole, keep it
             except OSError:
                 pass
         _remove_staged(staged)
@@ -317,7 +319,7 @@ def write_real(encoded: Mapping[str, bytes]) -> dict[str, tuple[int, str]]:
 
 
 def _remove_staged(staged) -> None:
-    for dfd, tmp, _, backup in staged:
+    for dfd, tmp, _, backup, _ in staged:
         for leftover in (tmp, backup):
             if leftover is not None:
                 try:
