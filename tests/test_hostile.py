@@ -444,12 +444,15 @@ def test_strict_gl_judges_the_next_frame_on_its_own(gl_ctx, monkeypatch):
 # --------------------------------------------------------------------------- 7. ranges
 
 
-def test_every_shadow_resolution_works_with_the_default_budget(render):
+def test_a_shadow_map_larger_than_the_default_budget_works(render):
+    """shadow.resolution=4096 (16-bit: 192 MiB a cube) is inside its range, past the default
+    75 MiB budget; 2048 at 32 bits (96 MiB) is the same case at a quarter of the cost."""
     from rawk.settings import Settings
-    assert Settings().shadow.cache_mb * 2**20 < 6 * 4096 * 4096 * 2   # a 4096 cube is larger
+    cube = 6 * 2048 * 2048 * 4
+    assert Settings().shadow.cache_mb * 2**20 < cube
     scene = rawk.Scene.from_dict({**SCENE, "lights": [{**SCENE["lights"][0], "shadows": True}]})
-    frame = render(scene, 8, 8, shadow__resolution=2048, shadow__path="gs")
-    assert frame.stats["shadow_cache_bytes"] >= 6 * 2048 * 2048 * 2
+    frame = render(scene, 8, 8, shadow__resolution=2048, shadow__bits=32, shadow__path="gs")
+    assert frame.stats["shadow_cache_bytes"] == cube
 
 
 # --------------------------------------------------------------------------- 8. framing
@@ -577,14 +580,21 @@ def test_root_allows_what_is_inside_and_confines_batch_jobs(confined, tmp_path, 
 # --------------------------------------------------------------------------- 11. OBJ files
 
 
-def test_an_obj_polygon_of_100000_vertices_finishes(tmp_path, capsys):
-    n = 100_000
+def _polygon(path: Path, n: int) -> Path:
     t = np.linspace(0, 2 * np.pi, n, endpoint=False)
-    path = tmp_path / "poly.obj"
     path.write_text("".join(f"v {math.cos(a):.6f} {math.sin(a):.6f} 0\n" for a in t)
                     + "f " + " ".join(map(str, range(1, n + 1))) + "\n")
-    code, err = run(capsys, "render", path, "-o", tmp_path / "x.png", *SMALL)
-    assert (code, err) == (0, []) or (code == EXIT_SCENE and len(err) == 1 and "polygon" in err[0]), err
+    return path
+
+
+def test_an_obj_polygon_of_100000_vertices_is_refused_and_a_small_one_renders(tmp_path, capsys):
+    before = tree(tmp_path)
+    big = _polygon(tmp_path / "big.obj", 100_000)
+    failed(capsys, EXIT_SCENE, "render", big, "-o", tmp_path / "x.png", *SMALL,
+           contains="a polygon of more than 4,096 vertices")
+    assert tree(tmp_path) == {**before, "big.obj": (stat.S_IFREG, big.read_bytes())}
+    code, err = run(capsys, "render", _polygon(tmp_path / "small.obj", 100), "-o", tmp_path / "x.png", *SMALL)
+    assert (code, err) == (0, [])
 
 
 @pytest.mark.parametrize("model", ["nan", "number_formats"])
