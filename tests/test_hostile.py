@@ -529,9 +529,7 @@ def confined(tmp_path):
     root, outside = tmp_path / "root", tmp_path / "outside"
     root.mkdir()
     outside.mkdir()
-    (outside / "secret.png").write_bytes((Path(__file__).parent / "data" / "checker.png").read_bytes()
-                                         if (Path(__file__).parent / "data" / "checker.png").exists()
-                                         else _png())
+    (outside / "secret.png").write_bytes(_png())
     (root / "link.png").symlink_to(outside / "secret.png")
     (root / "own.png").write_bytes(_png())
     return root, outside
