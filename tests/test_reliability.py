@@ -127,18 +127,23 @@ def test_a_shadow_pool_that_cannot_be_allocated_is_a_context_error(gl_ctx, monke
     assert gl_ctx.error == "GL_NO_ERROR"
 
 
-def test_a_failed_frame_leaves_the_callers_framebuffer_and_gl_state(gl_ctx):
+def test_a_failed_frame_leaves_the_callers_framebuffer_and_gl_state(gl_ctx, monkeypatch):
+    from rawk.stages import shadows
     scene = small_scene()
     scene.lights[0].shadows = True
     tex = gl_ctx.texture((4, 4), 4)
     mine = gl_ctx.framebuffer([tex])
     mine.use()
+    real_pool = shadows.ShadowPool
+
+    def no_memory(*args, **kwargs):
+        raise rawk.ContextError("could not allocate the cube shadow maps")
     with rawk.Renderer(16, 16, ctx=gl_ctx) as r:
-        r.settings = rawk.Settings(**{"shadow.resolution": 4096, "shadow.cache_mb": 1})
-        with pytest.raises(rawk.SettingsError):
+        monkeypatch.setattr(shadows, "ShadowPool", no_memory)
+        with pytest.raises(rawk.ContextError):
             r.render(scene)                        # fails in the shadow stage, after geometry
         assert gl_ctx.fbo is mine
-        r.settings = rawk.Settings()
+        monkeypatch.setattr(shadows, "ShadowPool", real_pool)
         r.render(scene)
         assert gl_ctx.fbo is mine
     gl_ctx.detect_framebuffer(0).use()
