@@ -39,6 +39,11 @@ def _describe(meta: Mapping) -> str:
     return f"{kind} in [{meta['lo']:g}, {meta['hi']:g}]"
 
 
+def _shown(value: Any) -> str:
+    text = repr(value) if not isinstance(value, int) or value.bit_length() < 200 else "a huge integer"
+    return text if len(text) <= 80 else text[:60] + "..." + text[-17:]
+
+
 def _coerce(key: str, meta: Mapping, value: Any) -> Any:
     """Parse (strings from the CLI) and validate one value; raise with the valid range."""
     kind = meta["type"]
@@ -56,12 +61,12 @@ def _coerce(key: str, meta: Mapping, value: Any) -> Any:
             value = float(value)
             if not math.isfinite(value):
                 raise ValueError
-    except (TypeError, ValueError):
-        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {value!r}") from None
+    except (TypeError, ValueError, OverflowError):   # OverflowError: an int past float's range
+        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {_shown(value)}") from None
     if meta["choices"] is not None and value not in meta["choices"]:
-        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {value!r}")
+        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {_shown(value)}")
     if meta["lo"] is not None and not (meta["lo"] <= value <= meta["hi"]):
-        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {value!r}")
+        raise SettingsError(f"setting {key!r}: expected {_describe(meta)}, got {_shown(value)}")
     return value
 
 
@@ -142,7 +147,8 @@ class ShadowSettings(_Group):
     bias: float = option("Receiver offset along its normal, in shadow-map texels at its distance.",
                          presets=1.5, lo=0.0, hi=16.0, type=float)
     cache_mb: float = option("Byte budget of the cube-map pool, in MiB (75: about 100 cubes of "
-                             "256^2 x 6 at 16 bits).", presets=75.0, lo=1.0, hi=65536.0, type=float)
+                             "256^2 x 6 at 16 bits); the pool always holds at least one cube, whatever this "
+                             "says.", presets=75.0, lo=1.0, hi=65536.0, type=float)
     updates_per_frame: int = option(
         "Re-renders of existing maps allowed per frame (maps never rendered are always "
         "rendered).", presets={"fast": 4, "balanced": 8, "reference": 4096}, lo=0, hi=4096, type=int)
