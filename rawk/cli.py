@@ -20,7 +20,8 @@ class _Parser(argparse.ArgumentParser):
     """argparse with rawk's one-line errors and the settings exit code, not its usage text."""
 
     def error(self, message: str):
-        raise _ArgumentError(message)
+        # "argument --width: ..." names the flag as every other rawk error names its field.
+        raise _ArgumentError(message.removeprefix("argument "))
 
 
 def _positive(text: str) -> int:
