@@ -47,7 +47,7 @@ def run(code: str, folder: Path, check: str) -> None:
 
 
 def test_readme_blocks_are_the_ones_tested():
-    assert [lang for lang, _ in BLOCKS] == ["python", "python", "python", "python", "json"]
+    assert [lang for lang, _ in BLOCKS] == ["python", "python", "python", "python", "json", "python"]
     # The intrinsics block keeps its size: K is in the pixels of that frame.
     for code in PYTHON[:3]:
         assert small(code) != code, "a README block has no size this test can shrink"
@@ -111,4 +111,17 @@ np.testing.assert_allclose(f.meta["camera"]["K"], K)
 depth = f.depth[355, 322:324].mean()
 assert 0 <= depth - 5 * (1 - 0.5 / np.sqrt(26)) < 2e-3, depth
 assert ball[355, 322] and ball[355, 323]
+""")
+
+
+def test_root_block_confines_what_a_scene_reads(folder):
+    (folder / "elsewhere").mkdir(exist_ok=True)
+    (folder / "elsewhere" / "scene.json").write_text(json.dumps(
+        {"rawk_scene": 1, "meshes": [{"path": "../ball.stl"}]}))
+    (folder / "ball.stl").write_text("solid x\nendsolid x\n")
+    run(PYTHON[4], folder, """
+import pytest
+assert len(scene.meshes) == 2 and len(scene.lights) == 2
+with pytest.raises(rawk.SceneError, match="expected a path inside the root folder"):
+    rawk.Scene.load("elsewhere/scene.json", root="elsewhere")
 """)
