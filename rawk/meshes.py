@@ -7,10 +7,13 @@ order (row 0 = top), so a GL upload flips the rows.
 
 from __future__ import annotations
 
+import base64
 import functools
+import io
 import itertools
 import json
 import re
+import urllib.parse
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,6 +21,7 @@ import numpy as np
 import trimesh
 from trimesh.visual.color import ColorVisuals
 from trimesh.visual.material import PBRMaterial, SimpleMaterial
+from PIL import Image, UnidentifiedImageError
 from trimesh.visual.texture import TextureVisuals
 
 from rawk import scene as _scene
@@ -538,7 +542,9 @@ def load_mesh_file(path: str | Path) -> list[Part]:
 def _precheck(path: Path, ext: str) -> None:
     """Refuse glTF 1.0 and files declaring too many triangles before trimesh allocates them."""
     if ext in (".glb", ".gltf"):
-        triangles = _gltf_triangles(_gltf_header(path, ext))
+        tree = _gltf_header(path, ext)
+        triangles = _gltf_triangles(tree)
+        _check_gltf_images(path, ext, tree)
     elif ext == ".ply":
         triangles = _ply_faces(path)
     elif ext == ".obj":
@@ -578,6 +584,50 @@ def _gltf_header(path: Path, ext: str) -> dict:
         raise SceneError("uses Draco mesh compression (KHR_draco_mesh_compression), which "
                          "cannot be decoded; export it without Draco")
     return tree
+
+
+def _check_gltf_images(path: Path, ext: str, tree: dict) -> None:
+    """Decode every image a glTF file holds or names: trimesh drops one it cannot decode
+    with only a log line, so a corrupt texture would render untextured without a word."""
+    images = tree.get("images")
+    if not isinstance(images, list) or not images:
+        return
+    binary = b""
+    if ext == ".glb":
+        data = path.read_bytes()
+        json_length = int.from_bytes(data[12:16], "little")
+        start = 20 + json_length
+        if len(data) >= start + 8:   # the BIN chunk: length, type, bytes
+            binary = data[start + 8:start + 8 + int.from_bytes(data[start:start + 4], "little")]
+
+    def uri_bytes(uri: str) -> bytes:
+        if uri.startswith("data:"):
+            return base64.b64decode(uri.split(",", 1)[1])
+        return (path.parent / urllib.parse.unquote(uri)).read_bytes()
+
+    def view_bytes(index: int) -> bytes:
+        view = tree["bufferViews"][index]
+        buffer = tree["buffers"][view.get("buffer", 0)]
+        blob = uri_bytes(buffer["uri"]) if "uri" in buffer else binary
+        offset = view.get("byteOffset", 0)
+        return blob[offset:offset + view["byteLength"]]
+
+    for i, image in enumerate(images):
+        label = f"texture image {i}" + (f" ('{image['name']}')" if isinstance(image, dict)
+                                         and isinstance(image.get("name"), str) else "")
+        try:
+            blob = view_bytes(image["bufferView"]) if "bufferView" in image else uri_bytes(image["uri"])
+            with Image.open(io.BytesIO(blob)) as img:
+                img.load()
+        except FileNotFoundError as e:
+            raise SceneError(f"its {label} names a file that does not exist "
+                             f"({Path(e.filename).name})") from None
+        except UnidentifiedImageError:
+            raise SceneError(f"its {label} cannot be decoded (no image format Pillow "
+                             "reads)") from None
+        except Exception as e:  # Pillow, base64 and a malformed tree raise many types
+            raise SceneError(f"its {label} cannot be decoded "
+                             f"({type(e).__name__}: {str(e) or 'no data'})") from None
 
 
 def _gltf_triangles(tree: dict) -> int:

@@ -489,6 +489,46 @@ def test_a_corrupt_texture_is_always_the_same_clear_error(tmp_path, capsys, junk
     assert tree(tmp_path) == before
 
 
+def _textured_glb(path: Path, corrupt) -> Path:
+    """A textured box as GLB, its embedded PNG passed through ``corrupt``."""
+    import trimesh
+    from PIL import Image
+    box = trimesh.creation.box()
+    box.visual = trimesh.visual.TextureVisuals(uv=np.random.default_rng(1).random((len(box.vertices), 2)),
+                                               image=Image.new("RGB", (8, 8), (200, 10, 10)))
+    data = bytearray(box.export(file_type="glb"))
+    start = data.find(b"\x89PNG")
+    end = data.find(b"IEND", start) + 8
+    assert start > 0 and end > start
+    data[start:end] = corrupt(bytes(data[start:end]))
+    path.write_bytes(bytes(data))
+    return path
+
+
+def INTACT(png):
+    return png
+
+
+@pytest.mark.parametrize("corrupt", [
+    INTACT,                                                             # renders textured
+    lambda png: b"XXXXXXXX" + png[8:],                                  # no image signature
+    lambda png: png[:33] + bytes(b ^ 0xFF for b in png[33:-12]) + png[-12:],   # garbled pixels
+    lambda png: png[:40] + b"\x00" * (len(png) - 40),                    # truncated data
+], ids=["intact", "signature", "garbled", "truncated"])
+def test_a_corrupt_gltf_texture_is_always_the_same_clear_error(tmp_path, capsys, corrupt):
+    """trimesh drops a glTF image it cannot decode with a log line only: rawk decodes each
+    image the file holds first, so a broken one is one error, never an untextured render."""
+    model = _textured_glb(tmp_path / "m.glb", corrupt)
+    if corrupt is INTACT:
+        scene = rawk.Scene.for_model(model)
+        assert all(p.material.texture is not None for m in scene.meshes for p in m.parts)
+        return
+    before = tree(tmp_path)
+    failed(capsys, EXIT_SCENE, "render", model, "-o", tmp_path / "x.png", *SMALL,
+           contains="m.glb: its texture image 0 cannot be decoded")
+    assert tree(tmp_path) == before
+
+
 # --------------------------------------------------------------------------- 9. stderr
 
 
