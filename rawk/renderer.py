@@ -206,6 +206,15 @@ class _Kept:
         return entry[2]
 
 
+def _check_size(width: Any, height: Any) -> tuple[int, int]:
+    """A frame size is a setting: positive integers (the GPU's limits are checked where a
+    frame is drawn, as a ContextError naming the limit)."""
+    for name, v in (("width", width), ("height", height)):
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
+            raise SettingsError(f"{name}: expected a positive integer, got {v!r}")
+    return int(width), int(height)
+
+
 class Renderer:
     """``with Renderer(width, height, settings=Settings(preset="balanced")) as r: r.render(scene)``
 
@@ -221,6 +230,7 @@ class Renderer:
         if settings is not None and not isinstance(settings, Settings):
             raise SettingsError(f"settings: expected rawk.Settings, got {type(settings).__name__}")
         self.settings = settings or Settings()
+        _check_size(width, height)      # before a context exists that a bad size would leak
         self._own_ctx = ctx is None
         self.ctx = ctx or create_headless(gpu)
         # Raw GL entry points come from EGL unless the caller's context has its own loader.
@@ -239,10 +249,7 @@ class Renderer:
         self.resize(width, height)
 
     def resize(self, width: int, height: int) -> None:
-        for name, v in (("width", width), ("height", height)):
-            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
-                raise ContextError(f"{name}: expected a positive integer, got {v!r}")
-        self.width, self.height = int(width), int(height)
+        self.width, self.height = _check_size(width, height)
 
     def effective_settings(self, scene: Scene) -> Settings:
         # Layered once per (settings object, scene version): a frame builds no Settings.

@@ -251,6 +251,18 @@ def test_viewport_beyond_the_gpu_limit_is_a_clear_error(gl_ctx):
     assert gl_ctx.error == "GL_NO_ERROR"
 
 
+@pytest.mark.parametrize("size", [(0, 8), (8, -1), (8.0, 8), (True, 8), ("8", 8)])
+def test_a_size_that_is_not_a_positive_integer_is_a_settings_error(gl_ctx, size):
+    """Refused before any GL work, at construction and at resize alike."""
+    with pytest.raises(rawk.SettingsError, match=r"(width|height): expected a positive integer"):
+        rawk.Renderer(*size, ctx=gl_ctx)
+    with rawk.Renderer(8, 8, ctx=gl_ctx) as r:
+        with pytest.raises(rawk.SettingsError, match=r"expected a positive integer"):
+            r.resize(*size)
+        assert (r.width, r.height) == (8, 8)
+    assert gl_ctx.error == "GL_NO_ERROR"
+
+
 # -- broken meshes ----------------------------------------------------------------------------
 def quad(y=0.0):
     pos = np.array([[-1, y, -1], [1, y, -1], [1, y, 1], [-1, y, 1]], np.float64)
