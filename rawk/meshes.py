@@ -592,14 +592,6 @@ def _check_gltf_images(path: Path, ext: str, tree: dict) -> None:
     images = tree.get("images")
     if not isinstance(images, list) or not images:
         return
-    binary = b""
-    if ext == ".glb":
-        data = path.read_bytes()
-        json_length = int.from_bytes(data[12:16], "little")
-        start = 20 + json_length
-        if len(data) >= start + 8:   # the BIN chunk: length, type, bytes
-            binary = data[start + 8:start + 8 + int.from_bytes(data[start:start + 4], "little")]
-
     def uri_bytes(uri: str) -> bytes:
         if uri.startswith("data:"):
             return base64.b64decode(uri.split(",", 1)[1])
@@ -608,9 +600,16 @@ def _check_gltf_images(path: Path, ext: str, tree: dict) -> None:
     def view_bytes(index: int) -> bytes:
         view = tree["bufferViews"][index]
         buffer = tree["buffers"][view.get("buffer", 0)]
-        blob = uri_bytes(buffer["uri"]) if "uri" in buffer else binary
-        offset = view.get("byteOffset", 0)
-        return blob[offset:offset + view["byteLength"]]
+        offset, length = view.get("byteOffset", 0), view["byteLength"]
+        if "uri" in buffer:
+            return uri_bytes(buffer["uri"])[offset:offset + length]
+        # A GLB's own buffer is its BIN chunk, after the 12-byte header and the JSON chunk
+        # (8 bytes of length and type, then the text): read only the image's bytes of it.
+        with path.open("rb") as f:
+            f.seek(12)
+            json_length = int.from_bytes(f.read(4), "little")
+            f.seek(20 + json_length + 8 + offset)
+            return f.read(length)
 
     for i, image in enumerate(images):
         label = f"texture image {i}" + (f" ('{image['name']}')" if isinstance(image, dict)
