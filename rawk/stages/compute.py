@@ -73,9 +73,8 @@ AUTO_MIN_LIGHTS = 4
 AUTO_RUNS = 3       # per path; the first compiles its programs and is not counted
 
 
-def _cache_file():
-    from .shadows import _cache_file as shadow_cache   # one cache directory for both choices
-    return shadow_cache().with_name("light_path.json")
+# The measured choice of auto, per GPU, beside shadow.path's in rawk's cache folder.
+CACHE_FILE = "light_path.json"
 
 
 def _key(ctx: moderngl.Context) -> str:
@@ -83,7 +82,7 @@ def _key(ctx: moderngl.Context) -> str:
 
 
 def _known(ctx: moderngl.Context) -> dict:
-    known = cache.read(_cache_file().name)
+    known = cache.read(CACHE_FILE)
     paths = [p for p in AUTO_PATHS if p != "compute" or compute_available(ctx)]
     return {k: v for k, v in known.items() if v in paths}
 
@@ -121,9 +120,9 @@ def calibrated_light_path(io, stage) -> str | None:
     finally:
         io.share("shadow.batches", batches)
     best = min(timings, key=timings.get)
-    stored = cache.read(_cache_file().name)
+    stored = cache.read(CACHE_FILE)
     stored[_key(ctx)] = best
-    cache.write(_cache_file().name, stored)
+    cache.write(CACHE_FILE, stored)
     io.stats["light_path_ms"] = {p: round(t * 1e3, 3) for p, t in timings.items()}
     return best
 
