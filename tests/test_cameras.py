@@ -195,6 +195,13 @@ def test_orthographic_keeps_parallel_lines_parallel(render):
     assert np.ptp(persp) > 5
 
 
+def new_camera(kind: str) -> Camera:
+    """The first pose through intrinsics K, or as an orthographic view 5 m tall."""
+    if kind == "intrinsics":
+        return Camera.from_intrinsics(K, POSES[0], near=0.5, far=40)
+    return Camera.orthographic(5.0, cam_to_world=POSES[0], near=0.5, far=40)
+
+
 PASSES = [{}, {"light_bounds": "tiled"}, {"light_bounds": "fullscreen"}, {"light_bounds": "compute"},
           {"pipeline": "forward"}, {"shadow.path": "gs", "shadow.resolution": 256},
           {"light_bounds": "compute", "shadow.path": "gs", "shadow.resolution": 256}]
@@ -207,11 +214,7 @@ def test_reference_agrees_with_the_gpu(render, kind, passes):
     both new cameras, GPU against the CPU reference, for each way the GPU lights it: the
     light boxes of the geometry shader, the tiled pass, full-screen lights, the forward
     pipeline, and a shadowed light (its normal-offset bias from the reconstructed point)."""
-    if kind == "intrinsics":
-        cam = Camera.from_intrinsics(K, POSES[0], near=0.5, far=40)
-    else:
-        cam = Camera.orthographic(5.0, cam_to_world=POSES[0], near=0.5, far=40)
-    scene = plane_scene(cam, np.eye(4))
+    scene = plane_scene(new_camera(kind), np.eye(4))
     scene.add_mesh(primitive("sphere", radius=1.0, segments=64),
                    material=Material(albedo=(0.8, 0.3, 0.2), specular=0.5, specular_power=20),
                    transform=transform_matrix(translation=(0.5, 1.0, 0)))
@@ -285,11 +288,7 @@ def test_blended_and_skin_through_the_new_cameras(render, kind, transparency):
     """A glass pane (forward-lit: world positions and the view vector of the camera) over a
     skin sphere (screen-space scattering: pixel footprints from the projection), GPU
     against the reference."""
-    if kind == "intrinsics":
-        cam = Camera.from_intrinsics(K, POSES[0], near=0.5, far=40)
-    else:
-        cam = Camera.orthographic(5.0, cam_to_world=POSES[0], near=0.5, far=40)
-    scene = plane_scene(cam, np.eye(4))
+    scene = plane_scene(new_camera(kind), np.eye(4))
     scene.add_mesh(primitive("sphere", radius=1.0, segments=64),
                    material=Material(albedo=(0.8, 0.6, 0.5), kind="skin"),
                    transform=transform_matrix(translation=(0.5, 1.0, 0)))
