@@ -697,7 +697,7 @@ def primitive_fields() -> dict[str, "_scene._Field"]:
     """Each primitive parameter's validator and documentation (built on first use, as
     rawk.scene imports this module); docs/scene-format.md is generated from them."""
     # Vertices are float32 on the GPU: a larger size would leave no finite vertex.
-    size = _scene._number(0.0, float(np.finfo(np.float32).max), lo_open=True)
+    size = _scene._number(0.0, _scene.FLOAT32_MAX, lo_open=True)
     field = _scene._Field
     return {
         "size": field(_scene._vector(2, size), "[x, z] side lengths of the plane, which lies "
