@@ -15,6 +15,41 @@ def _private_cache(tmp_path_factory):
     os.environ["RAWK_CACHE_DIR"] = str(tmp_path_factory.mktemp("rawk-cache"))
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _frame_digests():
+    """RAWK_FRAME_DIGESTS=FILE: write a digest of every frame each test renders (the SHA-1
+    of every array it holds), so two commits can be held to rendering bit-identically:
+    ``python tests/compare_digests.py A B``. Off unless set."""
+    import hashlib, json, os
+    path = os.environ.get("RAWK_FRAME_DIGESTS")
+    if not path:
+        yield
+        return
+    digests: dict[str, list[str]] = {}
+    originals = {name: getattr(rawk.Renderer, name) for name in ("render", "result")}
+
+    def wrap(method):
+        def recorded(self, *args, **kwargs):
+            frame = method(self, *args, **kwargs)
+            test = os.environ.get("PYTEST_CURRENT_TEST", "?").rsplit(" ", 1)[0]
+            h = hashlib.sha1()
+            for name in ("color", "hdr", "depth", "normal", "albedo", "instance", "semantic"):
+                array = getattr(frame, name)
+                if array is not None:
+                    h.update(name.encode() + np.ascontiguousarray(array).tobytes())
+            digests.setdefault(test, []).append(h.hexdigest())
+            return frame
+        return recorded
+
+    for name, method in originals.items():
+        setattr(rawk.Renderer, name, wrap(method))
+    yield
+    for name, method in originals.items():
+        setattr(rawk.Renderer, name, method)
+    with open(path, "w") as f:
+        json.dump(digests, f, indent=0, sort_keys=True)
+
+
 @pytest.fixture(scope="session")
 def gl_ctx():
     ctx = create_headless()
