@@ -29,5 +29,10 @@ class ContextError(RawkError, RuntimeError):
     """No usable OpenGL context, a GL limit exceeded, or a shader/framebuffer failure."""
 
 
+class PipelineError(RawkError, ValueError):
+    """The stages of a pipeline do not fit together: a slot read that no stage writes, two
+    stages writing one slot, a cycle, or a stage name that is not there."""
+
+
 class RawkWarning(UserWarning):
     """Something rawk recovered from (a corrupt cache or manifest line) and says so."""

@@ -1,203 +1,75 @@
-"""Assembles the stages a scene needs, owns their targets and times each one on the GPU."""
+"""Assembles the stages a scene needs in the order their slots require, owns their
+targets and times each one on the GPU."""
 from __future__ import annotations
 
-from collections import deque
-from contextlib import contextmanager
-from dataclasses import dataclass
-from typing import Collection, Mapping, Sequence
+from typing import Any, Collection, Mapping, Sequence
 
 import moderngl
 import numpy as np
 
 from .context import RawGL
-from .errors import ContextError
+from .errors import ContextError, PipelineError
 from .gpu_scene import GpuScene
-from .scene import Camera, Scene
+from .scene import Scene
 from .settings import Settings
 from .shaders import ProgramCache
-from .stages.base import FORMATS, FRONT_FACE, OVER, Stage, Target
+from .stages.base import BACK, FORMATS, FRONT_FACE, OVER, FrameIO, Stage, Target, Value, View, members
+from .timers import GpuTimers
 
 
-BACK = "#back"   # suffix of the second texture of a slot that a stage updates in place
-
-
-
-class GpuTimers:
-    """GL time queries per stage, read only once the GPU reports them available, so reading
-    never stalls; ``collect_now`` waits, for callers that have synchronised anyway (a frame
-    read back to the CPU). ``last`` holds the newest complete frame's ``{stage: ms}``."""
-
-    def __init__(self, gl: RawGL) -> None:
-        self.gl = gl
-        self._free: list[int] = []
-        self._pending: deque[list[tuple[str, int]]] = deque()
-        self._current: list[tuple[str, int]] = []
-        self.last: dict[str, float] = {}
-
-    @contextmanager
-    def time(self, name: str):
-        q = self._free.pop() if self._free else self.gl.gen_query()
-        self._current.append((name, q))
-        self.gl.begin_timer(q)
-        try:
-            yield
-        finally:
-            self.gl.end_timer()
-
-    def end_frame(self) -> None:
-        self._pending.append(self._current)
-        self._current = []
-        # Results arrive in order: read every frame whose last query is done.
-        while self._pending and (not self._pending[0] or self.gl.query_ready(self._pending[0][-1][1])):
-            self._read(self._pending.popleft())
-
-    def collect_now(self) -> dict[str, float]:
-        while self._pending:
-            self._read(self._pending.popleft())
-        return dict(self.last)
-
-    def _read(self, frame: list[tuple[str, int]]) -> None:
-        if frame:
-            self.last = {name: self.gl.query_ns(q) / 1e6 for name, q in frame}
-        self._free.extend(q for _, q in frame)
-
-    def release(self) -> None:
-        for frame in list(self._pending) + [self._current]:
-            self._free.extend(q for _, q in frame)
-        for q in self._free:
-            self.gl.delete_query(q)
-        self._free.clear()
-        self._pending.clear()
-        self._current = []
-
-
-@dataclass
-class View:
-    """The camera of this frame, as the stages use it (``proj`` with FLIP_Y applied)."""
-    camera: Camera
-    view: np.ndarray      # 4x4 float64 world -> view
-    proj: np.ndarray      # 4x4 float64 view -> clip
-    width: int
-    height: int
-
-    @property
-    def orthographic(self) -> bool:
-        return self.proj[3, 3] == 1.0
-
-    @property
-    def unproject(self) -> tuple[float, float, float, float]:
-        """``u_unproject`` of glsl/include/view.glsl: (sx, sy, ox, oy) with a pixel's
-        view-space xy = (ndc * s + o) * depth (perspective) or ndc * s + o (orthographic),
-        for off-centre frusta too (y < 0: FLIP_Y)."""
-        p = self.proj
-        sx, sy = 1.0 / p[0, 0], 1.0 / p[1, 1]
-        if self.orthographic:          # ndc = P00 x + P03
-            return (sx, sy, -p[0, 3] * sx, -p[1, 3] * sy)
-        return (sx, sy, p[0, 2] * sx, p[1, 2] * sy)   # ndc = (P00 x + P02 z) / -z, z = -depth
-
-    def view_uniforms(self, world: bool = False) -> dict:
-        """The uniforms of glsl/include/view.glsl and lighting.glsl's ``u_ortho_view`` (for
-        shading in view space, or with ``world`` in world space relative to the eye)."""
-        towards = (0.0, 0.0, 0.0)
-        if self.orthographic:
-            towards = tuple(map(float, self.view[2, :3])) if world else (0.0, 0.0, 1.0)
-        return {"u_unproject": self.unproject, "u_orthographic": float(self.orthographic),
-                "u_ortho_view": towards}
-
-    @property
-    def near_reach(self) -> float:
-        """The farthest the near plane's rectangle reaches from the camera's position."""
-        corners = np.array([[x, y, -1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)])
-        points = corners @ np.linalg.inv(self.proj).T
-        return float(np.linalg.norm(points[:, :3] / points[:, 3:], axis=1).max())
-
-
-def _members(program: moderngl.Program) -> dict:
-    """A program's uniforms by name, kept on the program (moderngl's ``extra`` slot):
-    ``name in program`` walks every member each time."""
-    if program.extra is None:
-        program.extra = {name: program[name] for name in program}
-    return program.extra
-
-
-class FrameIO:
-    """What a stage sees while executing: context, programs, scene, view and the slots."""
-
-    def __init__(self, pipeline: "Pipeline", scene: Scene, settings: Settings, view: View) -> None:
-        self.ctx = pipeline.ctx
-        self.programs = pipeline.programs
-        self.gpu = pipeline.gpu_scene
-        self.scene, self.settings, self.view = scene, settings, view
-        self.gl = pipeline.gl
-        self.stats: dict = {}          # stage-specific figures, merged into frame.stats
-        self._shared: dict = {}
-        self._pipeline = pipeline
-        self.absorbed: Stage | None = None   # the next stage, when the running one does its work
-        # Slots something still reads after the running stage: a later stage or the caller
-        # (Pipeline.run's ``keep``). A stage may leave unwritten an output not in it.
-        self.live: frozenset[str] = frozenset()
-        # The slots the caller named in Pipeline.run's ``keep`` (empty for keep=None, which
-        # keeps everything without asking for anything in particular).
-        self.requested: frozenset[str] = frozenset()
-
-    def share(self, name: str, value) -> None:
-        """Hand a non-texture result (the shadow batches) to later stages of this frame."""
-        self._shared[name] = value
-
-    def shared(self, name: str, default=None):
-        return self._shared.get(name, default)
-
-    def writing(self, slot: str) -> bool:
-        """Whether the running stage writes ``slot`` this frame (its optional writes)."""
-        return slot in self._pipeline.running
-
-    def has(self, slot: str) -> bool:
-        return slot in self._pipeline.written
-
-    def texture(self, slot: str) -> moderngl.Texture:
-        """A slot written this frame, or one the running stage writes (a multi-pass stage
-        reads what its earlier passes drew)."""
-        p = self._pipeline
-        if slot not in p.written and slot not in p.running:
-            raise KeyError(f"slot {slot!r} was not written this frame")
-        return p.textures[slot]
-
-    def clear_stencil(self, value: int = 0) -> None:
-        """Clear the stencil of the bound framebuffer (moderngl's clear leaves it)."""
-        self.gl.clear_stencil(value)
-
-    def framebuffer(self, colors: Sequence[str], depth: str | None = None) -> moderngl.Framebuffer:
-        """A framebuffer over these slots. A slot the stage both reads and writes is drawn
-        into its second texture, so ``texture(slot)`` still gives the previous contents."""
-        p = self._pipeline
-        pick = lambda s: p.textures[s + BACK] if s in p.in_place else p.textures[s]
-        return p.framebuffer(tuple(pick(c) for c in colors), pick(depth) if depth else None)
-
-    def fullscreen(self, program: moderngl.Program) -> None:
-        self._pipeline.fullscreen_vao(program).render(moderngl.TRIANGLES, vertices=3)
-
-    @staticmethod
-    def uniforms(program: moderngl.Program, **values) -> None:
-        """Set uniforms by name, skipping any the compiler removed. Matrices are numpy
-        arrays in maths order (row = output), sent column-major as GLSL expects."""
-        members = _members(program)
-        for name, value in values.items():
-            member = members.get(name)
-            if member is None:
-                continue
-            if isinstance(value, np.ndarray):
-                member.write(np.ascontiguousarray(value.T, np.float32).tobytes())
+def order(stages: Sequence[Stage], settings: Settings) -> list[Stage]:
+    """The stages in an order their declarations allow: a slot's writer first, then the
+    stages that draw over it or rewrite it (those that read it and write it, or write it
+    OVER) in the order given, then the stages that only read it. Among stages free to run,
+    the one given first runs first. A required read that no stage writes, two stages that
+    each make a slot, or a cycle raise PipelineError naming the stages and the slot."""
+    index = {id(st): i for i, st in enumerate(stages)}
+    makers: dict[str, Stage] = {}
+    editors: dict[str, list[Stage]] = {}
+    readers: dict[str, list[Stage]] = {}
+    for st in stages:
+        reads = set(st.reads(settings))
+        for slot, target in st.writes(settings).items():
+            if target is OVER or slot in reads:
+                editors.setdefault(slot, []).append(st)
+            elif slot in makers:
+                raise PipelineError(f"slot {slot!r} is written by both the {makers[slot].name!r} "
+                                    f"and the {st.name!r} stage: one stage makes a slot (others "
+                                    "may draw over it, declared OVER, or read and rewrite it)")
             else:
-                member.value = value
+                makers[slot] = st
+        for slot in reads | set(st.optional_reads(settings)):
+            if slot not in st.writes(settings):
+                readers.setdefault(slot, []).append(st)
+    for st in stages:
+        for slot in st.reads(settings):
+            if slot not in makers:
+                raise PipelineError(f"the {st.name!r} stage reads slot {slot!r}, which no stage "
+                                    f"of this pipeline makes ({', '.join(s.name for s in stages)})")
+    after: dict[int, set[int]] = {id(st): set() for st in stages}   # stage -> stages before it
+    for slot, maker in makers.items():
+        chain = [maker] + editors.get(slot, [])
+        for first, then in zip(chain, chain[1:]):
+            after[id(then)].add(id(first))
+        for reader in readers.get(slot, []):
+            after[id(reader)].add(id(chain[-1]))
+    for slot, chain in editors.items():   # drawn over with no maker: the caller's, in order
+        if slot not in makers:
+            for first, then in zip(chain, chain[1:]):
+                after[id(then)].add(id(first))
+    done: list[Stage] = []
+    left = list(stages)
+    while left:
+        ready = [st for st in left if after[id(st)] <= {id(d) for d in done}]
+        if not ready:
+            names = ", ".join(sorted((st.name for st in left), key=lambda n: n))
+            raise PipelineError(f"the stages {names} wait on each other's slots (a cycle): "
+                                "no order runs each after the slots it reads")
+        first = min(ready, key=lambda st: index[id(st)])
+        done.append(first)
+        left.remove(first)
+    return done
 
-    def bind(self, program: moderngl.Program, **samplers: str) -> None:
-        """Bind slots to a program's samplers: ``bind(prog, s_depth="depth")``. Units are
-        assigned here, in one place, in the order given."""
-        for unit, (uniform, slot) in enumerate(samplers.items()):
-            self.texture(slot).use(unit)
-            member = _members(program).get(uniform)
-            if member is not None:
-                member.value = unit
 
 
 class Pipeline:
@@ -216,6 +88,7 @@ class Pipeline:
         self._depth_out: moderngl.Texture | None = None   # readback_depth's target
         self._decoded: dict[str, moderngl.Texture] = {}   # readback_gbuffer's, by slot
         self.written: set[str] = set()
+        self.values: dict[str, Any] = {}             # this frame's Value slots
         self.in_place: set[str] = set()
         self.running: frozenset[str] = frozenset()   # slots the executing stage writes
         self._stencil: set[int] = set()              # glo of depth-stencil textures
@@ -228,6 +101,44 @@ class Pipeline:
         max_size = ctx.info["GL_MAX_TEXTURE_SIZE"]
         vp = ctx.info.get("GL_MAX_VIEWPORT_DIMS", (max_size, max_size))
         self.max_size = (min(max_size, vp[0]), min(max_size, vp[1]))
+
+    # -- the stages ------------------------------------------------------------------------
+    def set_stages(self, stages: Sequence[Stage]) -> None:
+        """Run ``stages`` from the next frame on; stages no longer in it free what they hold."""
+        for st in self.stages:
+            if all(st is not new for new in stages):
+                st.release()
+        self.stages = list(stages)
+
+    def plan(self, scene: Scene, settings: Settings) -> list[str]:
+        """The names of the steps a frame of ``scene`` runs, in order, without running them."""
+        return [name for name, *_ in self._steps(scene, settings, None)]
+
+    def slot(self, name: str):
+        """The last frame's texture or value of slot ``name``."""
+        if name in self.values:
+            return self.values[name]
+        if name in self.written and name in self.textures:
+            return self.textures[name]
+        raise PipelineError(f"slot {name!r} was not written by the last frame (or not kept); it "
+                            f"wrote {', '.join(sorted(self.written)) or 'nothing'}")
+
+    def read_slot(self, name: str):
+        """The last frame's slot ``name`` as numpy: a target's texels (H x W x components,
+        row 0 at the top), or a value's ``texture`` (array layers: L x H x W x components)."""
+        tex = self.slot(name)
+        tex = getattr(tex, "texture", tex)
+        if not isinstance(tex, (moderngl.Texture, moderngl.TextureArray)):
+            raise PipelineError(f"slot {name!r} holds {type(tex).__name__}, not a texture: read it "
+                                "with Renderer.value")
+        dtype = {"f1": np.uint8, "f2": np.float16, "f4": np.float32, "i4": np.int32,
+                 "nu2": np.uint16}.get(tex.dtype, np.float32)
+        depth = getattr(tex, "depth", False)
+        comps = 1 if depth else tex.components
+        raw = np.frombuffer(tex.read(), np.float32 if depth else dtype)
+        if isinstance(tex, moderngl.TextureArray):
+            return raw.reshape(tex.layers, tex.height, tex.width, comps).copy()
+        return raw.reshape(tex.height, tex.width, comps).copy()
 
     def _prime_timers(self) -> None:
         """llvmpipe's first timed query that renders anything reports the time since some
@@ -342,13 +253,13 @@ class Pipeline:
         bound = self.ctx.fbo
         prog = self.programs.get("fullscreen.vert", "readback/gbuffer.frag",
                                  defines={**defines, "NORMAL": slot == "gbuffer.normal"})
-        members = _members(prog)
+        table = members(prog)
         samplers = {"s_depth": "depth", "s_normal": "gbuffer.normal", "s_albedo": "gbuffer.albedo",
                     "s_specular": "gbuffer.specular"}
         for unit, (uniform, name) in enumerate(samplers.items()):
             self.textures[name].use(unit)
-            if uniform in members:
-                members[uniform].value = unit
+            if uniform in table:
+                table[uniform].value = unit
         self.framebuffer((tex,), None).use()
         self.fullscreen_vao(prog).render(moderngl.TRIANGLES, vertices=3)
         bound.use()
@@ -406,19 +317,16 @@ class Pipeline:
             if self.ctx.error == "GL_NO_ERROR":
                 break
 
-    def _run(self, scene: Scene, settings: Settings, view: View,
-             keep: Collection[str] | None = None) -> list[str]:
-        w, h = view.width, view.height
-        if w > self.max_size[0] or h > self.max_size[1]:
-            raise ContextError(f"viewport {w}x{h} exceeds this GPU's limit of "
-                               f"{self.max_size[0]}x{self.max_size[1]} (GL_MAX_TEXTURE_SIZE / "
-                               "GL_MAX_VIEWPORT_DIMS)")
-        self.gpu_scene.sync(scene)
+    def _steps(self, scene: Scene, settings: Settings, keep: Collection[str] | None,
+               release: bool = False) -> list[tuple[str, Stage, Stage | None, dict, set]]:
+        """The frame's steps in order: (name, stage, the following stage it absorbs or None,
+        writes, reads). ``release``: stages not needed free what they hold."""
         active = [s for s in self.stages if s.needed(scene, settings)]
-        for stage in self.stages:
-            if stage not in active:
-                stage.release()
-        # (stage, the following stage it absorbs or None)
+        if release:
+            for stage in self.stages:
+                if stage not in active:
+                    stage.release()
+        active = order(active, settings)
         plan: list[tuple[Stage, Stage | None]] = []
         for stage in active:
             if plan and plan[-1][1] is None and plan[-1][0].absorbs(stage, settings):
@@ -431,15 +339,27 @@ class Pipeline:
             writes.update((slot, target) for slot, target in stage.optional_writes(settings).items()
                           if keep is not None and slot in keep)
             name = stage.name
+            reads |= set(stage.optional_reads(settings))
             if absorbed is not None:   # what it reads of the first stage's is passed inside the pass
-                reads |= set(absorbed.reads(settings)) - set(writes)
+                reads |= (set(absorbed.reads(settings)) | set(absorbed.optional_reads(settings))) - set(writes)
                 writes.update(absorbed.writes(settings))
                 name += "+" + absorbed.name
             steps.append((name, stage, absorbed, writes, reads))
+        return steps
+
+    def _run(self, scene: Scene, settings: Settings, view: View,
+             keep: Collection[str] | None = None) -> list[str]:
+        w, h = view.width, view.height
+        if w > self.max_size[0] or h > self.max_size[1]:
+            raise ContextError(f"viewport {w}x{h} exceeds this GPU's limit of "
+                               f"{self.max_size[0]}x{self.max_size[1]} (GL_MAX_TEXTURE_SIZE / "
+                               "GL_MAX_VIEWPORT_DIMS)")
+        self.gpu_scene.sync(scene)
+        steps = self._steps(scene, settings, keep, release=True)
         wanted: dict[str, Target] = {}
         for _, _, _, writes, reads in steps:
             for slot, target in writes.items():
-                if target is OVER:
+                if target is OVER or isinstance(target, Value):
                     continue
                 wanted[slot] = target
                 if slot in reads:
@@ -457,6 +377,7 @@ class Pipeline:
             live = live | reads
         live_after.reverse()
         self.written = set()
+        self.values = {}
         self.ctx.front_face = FRONT_FACE
         try:
             for (name, stage, absorbed, writes, reads), live in zip(steps, live_after):
@@ -512,4 +433,4 @@ class Pipeline:
         self.timers.release()
 
 
-__all__ = ["Pipeline", "FrameIO", "View", "GpuTimers"]
+__all__ = ["Pipeline", "FrameIO", "View", "GpuTimers", "order"]

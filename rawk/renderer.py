@@ -10,13 +10,13 @@ import moderngl
 import numpy as np
 
 from .context import RawGL, create_headless
-from .errors import ContextError, SettingsError
+from .errors import ContextError, PipelineError, SettingsError
 from .pipeline import Pipeline, View
 from .scene import Camera, Scene, last_stamp
 from .settings import Settings
 from .stages import default_stages
-from .stages.base import FLIP_Y
-from .stages.geometry import gbuffer_defines
+from .stages.base import FLIP_Y, Stage
+from .stages.slots import gbuffer_defines
 
 
 @dataclass
@@ -35,6 +35,10 @@ class Frame:
     semantic: np.ndarray | None = None   # int32 label id (meta["labels"]), -1 where nothing was hit
     # The camera (K, poses, near/far, size, projection) and the instance/label tables.
     meta: dict[str, Any] = field(default_factory=dict)
+    # Slots asked for by name in ``outputs=`` (``"light"``, ``"gbuffer.normal"``, ...): the
+    # target's raw texels, H x W x components, row 0 at the top; ``"shadows"``: the cube
+    # maps' layers, L x R x R.
+    slots: dict[str, np.ndarray] = field(default_factory=dict)
 
     def _repr_png_(self) -> bytes | None:
         """Jupyter shows a Frame as its colour image."""
@@ -61,15 +65,17 @@ ALL_OUTPUTS = tuple(_OUTPUTS)
 GBUFFER_OUTPUTS = ("normal", "albedo", "instance", "semantic")
 
 
-def _wanted(outputs) -> list[str]:
-    """``outputs``, a collection of Frame array names, checked, in ALL_OUTPUTS order."""
+def _wanted(outputs) -> tuple[list[str], list[str]]:
+    """``outputs`` split into Frame array names (in ALL_OUTPUTS order) and slot names
+    (``frame.slots``; checked once the frame has run: which slots exist depends on it)."""
     if isinstance(outputs, str):
         outputs = (outputs,)
-    unknown = sorted(set(outputs) - set(ALL_OUTPUTS))
-    if unknown:
-        raise SettingsError(f"outputs: unknown {', '.join(map(repr, unknown))}; expected some of "
-                            f"{', '.join(ALL_OUTPUTS)}")
-    return [name for name in ALL_OUTPUTS if name in outputs]
+    for name in outputs:
+        if not isinstance(name, str) or not name:
+            raise SettingsError(f"outputs: expected names of Frame arrays ({', '.join(ALL_OUTPUTS)}) "
+                                f"or of slots, got {name!r}")
+    extra = sorted(set(outputs) - set(ALL_OUTPUTS))
+    return [name for name in ALL_OUTPUTS if name in outputs], extra
 
 
 def _reads(wanted: list[str]) -> dict[str, int]:
@@ -206,6 +212,22 @@ class _Kept:
         return entry[2]
 
 
+def _check_stages(stages) -> list[Stage]:
+    """A stage list: Stage instances with distinct names."""
+    stages = list(stages)
+    seen: set[str] = set()
+    for st in stages:
+        if not isinstance(st, Stage):
+            raise PipelineError(f"stages: expected rawk.stages.Stage instances, got {type(st).__name__}")
+        name = getattr(st, "name", None)
+        if not isinstance(name, str) or not name:
+            raise PipelineError(f"stages: {type(st).__name__} has no name (set the class's name)")
+        if name in seen:
+            raise PipelineError(f"stages: two stages are named {name!r}; names must be distinct")
+        seen.add(name)
+    return stages
+
+
 def _check_size(width: Any, height: Any) -> tuple[int, int]:
     """A frame size is a setting: positive integers (the GPU's limits are checked where a
     frame is drawn, as a ContextError naming the limit)."""
@@ -226,16 +248,18 @@ class Renderer:
 
     def __init__(self, width: int = 1280, height: int = 720, settings: Settings | None = None,
                  gpu: int | None = None, ctx: moderngl.Context | None = None,
-                 gl: RawGL | None = None, strict_gl: bool = False) -> None:
+                 gl: RawGL | None = None, strict_gl: bool = False,
+                 stages: "list[Stage] | None" = None) -> None:
         if settings is not None and not isinstance(settings, Settings):
             raise SettingsError(f"settings: expected rawk.Settings, got {type(settings).__name__}")
         self.settings = settings or Settings()
         _check_size(width, height)      # before a context exists that a bad size would leak
+        stages = default_stages() if stages is None else _check_stages(stages)
         self._own_ctx = ctx is None
         self.ctx = ctx or create_headless(gpu)
         # Raw GL entry points come from EGL unless the caller's context has its own loader.
         try:
-            self.pipeline = Pipeline(self.ctx, default_stages(), gl or RawGL(), strict_gl=strict_gl)
+            self.pipeline = Pipeline(self.ctx, stages, gl or RawGL(), strict_gl=strict_gl)
         except BaseException:
             if self._own_ctx:        # __exit__ never runs for a half-made renderer
                 self.ctx.release()
@@ -270,12 +294,97 @@ class Renderer:
         return self._view.get(camera, lambda: (camera.version, w, h), lambda: View(
             camera, camera.view_matrix(), FLIP_Y @ camera.projection_matrix(w / h, (w, h)), w, h))
 
-    def draw(self, scene: Scene, camera: Camera | None = None) -> dict[str, Any]:
+    def draw(self, scene: Scene, camera: Camera | None = None, keep=None,
+             target: "moderngl.Framebuffer | moderngl.Texture | None" = None) -> dict[str, Any]:
         """Render into the pipeline's targets without reading back (the viewer's path).
-        GPU times in the stats are those of a frame a few frames old."""
-        stats = self._draw(scene, camera, None)
+        ``keep``: the slots to keep for :meth:`texture` / :meth:`value` after the frame
+        (None: every slot). ``target``: a framebuffer or RGBA texture of the caller's that
+        the frame's ``color`` is drawn into pixel for pixel, bottom row first as GL
+        images are (give it the renderer's size: the window's screen, a texture another
+        program samples). GPU times in the stats are a few frames old."""
+        if keep is not None:
+            keep = [keep] if isinstance(keep, str) else list(keep)
+            if target is not None and "color" not in keep:
+                keep.append("color")
+        stats = self._draw(scene, camera, keep)
+        if target is not None:
+            self._present(target)
         stats.update(gpu_ms=dict(self.pipeline.timers.last), gpu_bytes=self.gpu_bytes)
         return stats
+
+    # -- the stages: which run, composing them, and what they wrote ---------------------
+    @property
+    def stages(self) -> tuple[Stage, ...]:
+        """The pipeline's stages as given (they run in the order their slots require)."""
+        return tuple(self.pipeline.stages)
+
+    def stage(self, name: str) -> Stage:
+        """The stage called ``name`` (PipelineError if there is none)."""
+        for st in self.pipeline.stages:
+            if st.name == name:
+                return st
+        raise PipelineError(f"no stage named {name!r}; the stages are "
+                            f"{', '.join(st.name for st in self.pipeline.stages)}")
+
+    def add_stage(self, stage: Stage, after: str | None = None, before: str | None = None) -> None:
+        """Add ``stage`` after the stage named ``after`` or before the one named ``before``
+        (neither: at the end). The position decides only among stages that draw over one
+        slot; otherwise the slots it reads and writes place it."""
+        names = [st.name for st in self.pipeline.stages]
+        if (after is None) == (before is None) and not (after is None and before is None):
+            raise PipelineError("add_stage: give after= or before=, not both")
+        at = len(names)
+        if after is not None:
+            at = names.index(self.stage(after).name) + 1
+        elif before is not None:
+            at = names.index(self.stage(before).name)
+        stages = list(self.pipeline.stages)
+        stages.insert(at, stage)
+        self.pipeline.set_stages(_check_stages(stages))
+
+    def replace_stage(self, name: str, stage: Stage) -> Stage:
+        """Put ``stage`` where the stage called ``name`` was; returns the one replaced."""
+        old = self.stage(name)
+        stages = [stage if st is old else st for st in self.pipeline.stages]
+        self.pipeline.set_stages(_check_stages(stages))
+        return old
+
+    def remove_stage(self, name: str) -> Stage:
+        old = self.stage(name)
+        self.pipeline.set_stages([st for st in self.pipeline.stages if st is not old])
+        return old
+
+    def plan(self, scene: Scene) -> list[str]:
+        """The stages a frame of ``scene`` runs, in order, without drawing it (an absorbed
+        stage as ``"resolve+display"``); PipelineError if they do not fit together."""
+        return self.pipeline.plan(scene, self.effective_settings(scene))
+
+    def texture(self, slot: str) -> moderngl.Texture:
+        """The last frame's texture of ``slot`` (kept by :meth:`draw`'s ``keep``): valid
+        until the next frame or :meth:`resize`. Rows are top-down (row 0 the image's top)."""
+        return self.pipeline.slot(slot)
+
+    def value(self, slot: str) -> Any:
+        """The last frame's value of a non-texture slot (``"shadows"``: ShadowMaps)."""
+        return self.pipeline.slot(slot)
+
+    @property
+    def gpu_ms(self) -> dict[str, float]:
+        """GPU milliseconds per stage of the newest frame the GPU has finished."""
+        return dict(self.pipeline.timers.last)
+
+    def _present(self, target) -> None:
+        if isinstance(target, moderngl.Texture):
+            target = self.pipeline.framebuffer((target,), None)
+        prog = self.pipeline.programs.get("fullscreen.vert", "overlay/present.frag")
+        bound = self.ctx.fbo
+        target.use()
+        self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
+        self.pipeline.slot("color").use(0)
+        prog["s_color"].value = 0
+        self.pipeline.fullscreen_vao(prog).render(moderngl.TRIANGLES, vertices=3)
+        if bound is not None and bound is not target:
+            bound.use()
 
     def _draw(self, scene: Scene, camera: Camera | None, keep) -> dict[str, Any]:
         """``draw`` keeping only the slots in ``keep`` after the frame (None: all), its
@@ -308,17 +417,25 @@ class Renderer:
         radiance and depth; any of ALL_OUTPUTS). Only those are drawn and read (the others
         are None: a 1080p HDR image is 25 MB of reads, and the instance target exists only
         for the instance and semantic outputs)."""
-        wanted = _wanted(outputs)
+        wanted, extra = _wanted(outputs)
         context = self._context(scene, camera, wanted)
         reads = _reads(wanted)
-        stats = self._draw(scene, camera, list(reads))
+        stats = self._draw(scene, camera, list(reads) + extra)
         settings = self.effective_settings(scene)
         arrays = {slot: _read(self.pipeline, _source(self.pipeline, slot, settings), channels)
                   for slot, channels in reads.items()}
+        unknown = [name for name in extra if name not in self.pipeline.written]
+        if unknown:
+            raise SettingsError(f"outputs: unknown {', '.join(map(repr, unknown))}; expected some of "
+                                f"{', '.join(ALL_OUTPUTS)} or a slot this frame wrote "
+                                f"({', '.join(sorted(self.pipeline.written))})")
+        slots = {name: self.pipeline.read_slot(name) for name in extra}
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
         stats["gpu_bytes"] = self.gpu_bytes     # with the readback's own target
-        return _frame(arrays, stats, context)
+        frame = _frame(arrays, stats, context)
+        frame.slots = slots
+        return frame
 
     def submit(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> None:
         """Draw a frame and queue its readback into pixel-buffer objects, without waiting
@@ -326,7 +443,10 @@ class Renderer:
         before taking frame i lets the GPU render i+1 while i is copied and mapped. Frames
         equal :meth:`render`'s; their ``gpu_ms`` are those of the newest frame the GPU has
         finished (as :meth:`draw`'s), since waiting for this frame's would stall."""
-        wanted = _wanted(outputs)
+        wanted, extra = _wanted(outputs)
+        if extra:
+            raise SettingsError(f"outputs: submit() reads Frame arrays only ({', '.join(ALL_OUTPUTS)}); "
+                                f"read slots such as {extra[0]!r} with render()")
         context = self._context(scene, camera, wanted)
         slots = _reads(wanted)
         stats = self._draw(scene, camera, list(slots))

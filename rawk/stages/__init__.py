@@ -1,6 +1,12 @@
-"""The render stages, in the order the pipeline runs them."""
+"""Render stages and the contract they are written against.
+
+A stage subclasses :class:`Stage`, declares the slots it reads and writes, and draws in
+``execute(io)`` through the :class:`FrameIO` it is handed; the pipeline orders the stages
+from those declarations (docs/stages.md walks through writing one). The built-in stages
+below make up the default pipeline; :func:`default_stages` gives a fresh list of them.
+"""
 from .aa import AntiAliasStage
-from .base import Stage, Target
+from .base import FORMATS, OVER, FrameIO, Stage, Target, Value, View
 from .bloom import BloomStage
 from .display import DisplayStage
 from .geometry import GeometryStage
@@ -8,6 +14,7 @@ from .lighting import LightingStage
 from .resolve import ResolveStage
 from .shadows import ShadowStage
 from .skin import SkinStage
+from .slots import HDR, LAYOUTS, MATERIAL_ID, Batch, ShadowMaps, gbuffer_defines, radiance_target
 from .transparent import ForwardStage, TransparentStage
 
 
@@ -17,5 +24,7 @@ def default_stages() -> list[Stage]:
             SkinStage(), TransparentStage(), BloomStage(), DisplayStage(), AntiAliasStage()]
 
 
-__all__ = ["Stage", "Target", "default_stages", "GeometryStage", "ShadowStage", "LightingStage",
-           "ResolveStage", "ForwardStage", "SkinStage", "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]
+__all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FrameIO", "View", "ShadowMaps", "Batch",
+           "HDR", "LAYOUTS", "MATERIAL_ID", "gbuffer_defines", "radiance_target", "default_stages",
+           "GeometryStage", "ShadowStage", "LightingStage", "ResolveStage", "ForwardStage", "SkinStage",
+           "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]

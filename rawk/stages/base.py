@@ -1,20 +1,25 @@
-"""What a render stage is: a declaration of slots, a ``needed`` test and an ``execute``.
+"""The stage contract: what a render stage declares, and what it sees while it runs.
 
-A stage names the slots it reads and the targets it writes (format and size rule), with no
-GL in the declaration; the pipeline allocates the targets, wires slots by name, times the
-stage and skips it when ``needed`` is false. A stage builds its programs once per set of
-defines (through the shared cache) and allocates nothing while executing.
+A stage names the slots it reads and the slots it writes: textures (:class:`Target`, a
+format and a size rule) and values that are not textures (:class:`Value`, such as the
+shadow maps and their batches), with no GL in the declaration. The pipeline orders the
+stages from those declarations, allocates the targets, binds slots by name, times each
+stage's GPU work under its name and skips a stage whose ``needed`` is false. While it
+executes, a stage sees a :class:`FrameIO`: the context, the program cache, the scene, the
+settings, the :class:`View` and the slots. A stage needs nothing but this module and
+:mod:`rawk.stages.slots` (the layouts several stages share): no stage imports another.
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, ClassVar, Mapping
+from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Sequence
 
+import moderngl
 import numpy as np
 
 if TYPE_CHECKING:
-    from ..pipeline import FrameIO
-    from ..scene import Scene
+    from ..scene import Camera, Scene
     from ..settings import Settings
 
 # Bytes per texel, and moderngl (components, dtype) per format.
@@ -36,10 +41,28 @@ class Target:
     format: str
     scale: float = 1.0
 
+    def __post_init__(self) -> None:
+        if self.format not in FORMATS:
+            raise ValueError(f"Target format {self.format!r}: expected one of {', '.join(FORMATS)}")
+
     @property
     def is_depth(self) -> bool:
         return self.format.startswith("depth")
 
+
+@dataclass(frozen=True)
+class Value:
+    """A slot that is not a texture (the shadow maps and their batches): the writer hands it
+    over with ``io.put``, readers take it with ``io.value``. ``kind`` says what it holds."""
+    kind: str
+
+
+# A stage that draws over an existing slot (blending onto it) declares it with OVER: the
+# pipeline allocates nothing for it, the slot keeps its texture, and the stage runs after
+# the slot's writer and before the slot's readers, as a stage that reads and rewrites it.
+OVER = None
+
+BACK = "#back"   # suffix of the second texture of a slot that a stage updates in place
 
 # The camera's projection flips y, so GL's first row (gl_FragCoord.y = 0) is the image's top
 # row and every target reads back top-down with no flip. Its winding flips with it: the
@@ -49,20 +72,19 @@ FLIP_Y = np.diag([1.0, -1.0, 1.0, 1.0])
 FRONT_FACE = "cw"
 
 
-# A stage that draws over an existing slot (blending onto it) declares it with OVER: the
-# pipeline allocates nothing for it and the slot keeps its texture.
-OVER = None
-
-
 class Stage:
     """Base of every stage. Subclasses set ``name`` and override the hooks."""
     name: ClassVar[str]
 
     def reads(self, settings: "Settings") -> tuple[str, ...]:
-        """Slots this stage samples; a slot no stage wrote this frame is simply absent."""
+        """Slots this stage cannot run without: a running stage must write each one."""
         return ()
 
-    def writes(self, settings: "Settings") -> Mapping[str, Target]:
+    def optional_reads(self, settings: "Settings") -> tuple[str, ...]:
+        """Slots this stage uses when some stage wrote them this frame (``io.has``)."""
+        return ()
+
+    def writes(self, settings: "Settings") -> Mapping[str, Target | Value | None]:
         return {}
 
     def optional_writes(self, settings: "Settings") -> Mapping[str, Target]:
@@ -91,3 +113,156 @@ class Stage:
 
     def release(self) -> None:
         pass
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name!r}>"
+
+
+@dataclass
+class View:
+    """The camera of this frame, as the stages use it (``proj`` with FLIP_Y applied)."""
+    camera: "Camera"
+    view: np.ndarray      # 4x4 float64 world -> view
+    proj: np.ndarray      # 4x4 float64 view -> clip
+    width: int
+    height: int
+
+    @property
+    def orthographic(self) -> bool:
+        return self.proj[3, 3] == 1.0
+
+    @property
+    def unproject(self) -> tuple[float, float, float, float]:
+        """``u_unproject`` of glsl/include/view.glsl: (sx, sy, ox, oy) with a pixel's
+        view-space xy = (ndc * s + o) * depth (perspective) or ndc * s + o (orthographic),
+        for off-centre frusta too (y < 0: FLIP_Y)."""
+        p = self.proj
+        sx, sy = 1.0 / p[0, 0], 1.0 / p[1, 1]
+        if self.orthographic:          # ndc = P00 x + P03
+            return (sx, sy, -p[0, 3] * sx, -p[1, 3] * sy)
+        return (sx, sy, p[0, 2] * sx, p[1, 2] * sy)   # ndc = (P00 x + P02 z) / -z, z = -depth
+
+    def view_uniforms(self, world: bool = False) -> dict:
+        """The uniforms of glsl/include/view.glsl and lighting.glsl's ``u_ortho_view`` (for
+        shading in view space, or with ``world`` in world space relative to the eye)."""
+        towards = (0.0, 0.0, 0.0)
+        if self.orthographic:
+            towards = tuple(map(float, self.view[2, :3])) if world else (0.0, 0.0, 1.0)
+        return {"u_unproject": self.unproject, "u_orthographic": float(self.orthographic),
+                "u_ortho_view": towards}
+
+    @property
+    def near_reach(self) -> float:
+        """The farthest the near plane's rectangle reaches from the camera's position."""
+        corners = np.array([[x, y, -1.0, 1.0] for x in (-1.0, 1.0) for y in (-1.0, 1.0)])
+        points = corners @ np.linalg.inv(self.proj).T
+        return float(np.linalg.norm(points[:, :3] / points[:, 3:], axis=1).max())
+
+
+def members(program: moderngl.Program) -> dict:
+    """A program's uniforms by name, kept on the program (moderngl's ``extra`` slot):
+    ``name in program`` walks every member each time."""
+    if program.extra is None:
+        program.extra = {name: program[name] for name in program}
+    return program.extra
+
+
+_UNITS = "#units"   # the key, among a program's members, of its sampler -> unit table
+
+
+class FrameIO:
+    """What a stage sees while executing: context, programs, scene, view and the slots."""
+
+    def __init__(self, pipeline, scene: "Scene", settings: "Settings", view: View) -> None:
+        self.ctx = pipeline.ctx
+        self.programs = pipeline.programs
+        self.gpu = pipeline.gpu_scene
+        self.scene, self.settings, self.view = scene, settings, view
+        self.gl = pipeline.gl
+        self.stats: dict = {}          # stage-specific figures, merged into frame.stats
+        self._pipeline = pipeline
+        self.absorbed: Stage | None = None   # the next stage, when the running one does its work
+        # Slots something still reads after the running stage: a later stage or the caller
+        # (Pipeline.run's ``keep``). A stage may leave unwritten an output not in it.
+        self.live: frozenset[str] = frozenset()
+        # The slots the caller named in Pipeline.run's ``keep`` (empty for keep=None, which
+        # keeps everything without asking for anything in particular).
+        self.requested: frozenset[str] = frozenset()
+
+    # -- slots ------------------------------------------------------------------------------
+    def writing(self, slot: str) -> bool:
+        """Whether the running stage writes ``slot`` this frame (its optional writes)."""
+        return slot in self._pipeline.running
+
+    def has(self, slot: str) -> bool:
+        return slot in self._pipeline.written
+
+    def texture(self, slot: str) -> moderngl.Texture:
+        """A slot written this frame, or one the running stage writes (a multi-pass stage
+        reads what its earlier passes drew)."""
+        p = self._pipeline
+        if slot not in p.written and slot not in p.running:
+            raise KeyError(f"slot {slot!r} was not written this frame")
+        return p.textures[slot]
+
+    def value(self, slot: str, default: Any = None) -> Any:
+        """A :class:`Value` slot written this frame (``default`` when none was)."""
+        return self._pipeline.values.get(slot, default) if slot in self._pipeline.written else default
+
+    def put(self, slot: str, value: Any) -> None:
+        """Write a :class:`Value` slot the running stage declares."""
+        if slot not in self._pipeline.running:
+            raise KeyError(f"slot {slot!r} is not among the running stage's writes")
+        self._pipeline.values[slot] = value
+
+    # -- drawing ----------------------------------------------------------------------------
+    def clear_stencil(self, value: int = 0) -> None:
+        """Clear the stencil of the bound framebuffer (moderngl's clear leaves it)."""
+        self.gl.clear_stencil(value)
+
+    def framebuffer(self, colors: Sequence[str], depth: str | None = None) -> moderngl.Framebuffer:
+        """A framebuffer over these slots. A slot the stage both reads and writes is drawn
+        into its second texture, so ``texture(slot)`` still gives the previous contents."""
+        p = self._pipeline
+        pick = lambda s: p.textures[s + BACK] if s in p.in_place else p.textures[s]
+        return p.framebuffer(tuple(pick(c) for c in colors), pick(depth) if depth else None)
+
+    def fullscreen(self, program: moderngl.Program) -> None:
+        self._pipeline.fullscreen_vao(program).render(moderngl.TRIANGLES, vertices=3)
+
+    @staticmethod
+    def uniforms(program: moderngl.Program, **values) -> None:
+        """Set uniforms by name, skipping any the compiler removed. Matrices are numpy
+        arrays in maths order (row = output), sent column-major as GLSL expects."""
+        table = members(program)
+        for name, value in values.items():
+            member = table.get(name)
+            if member is None:
+                continue
+            if isinstance(value, np.ndarray):
+                member.write(np.ascontiguousarray(value.T, np.float32).tobytes())
+            else:
+                member.value = value
+
+    def bind(self, program: moderngl.Program, **samplers: "str | moderngl.Texture | moderngl.TextureArray") -> None:
+        """Bind textures to a program's samplers: a slot by name (``s_depth="depth"``) or a
+        texture a stage owns. Each sampler of a program keeps the unit it was first given
+        (units are assigned here only), so binds made at different times never collide."""
+        table = members(program)
+        units = table.setdefault(_UNITS, {})
+        for uniform, source in samplers.items():
+            unit = units.setdefault(uniform, len(units))
+            (self.texture(source) if isinstance(source, str) else source).use(unit)
+            member = table.get(uniform)
+            if member is not None:
+                member.value = unit
+
+    @contextmanager
+    def timed(self, name: str):
+        """Charge the GPU work inside to stage ``name`` rather than the running stage (the
+        shadow maps of a later batch, rendered in the middle of the light pass)."""
+        with self._pipeline.timers.time_as(name):
+            yield
+
+
+__all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FLIP_Y", "FRONT_FACE", "View", "FrameIO", "members"]

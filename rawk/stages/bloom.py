@@ -8,7 +8,7 @@ from __future__ import annotations
 import moderngl
 
 from .base import Stage, Target
-from .resolve import radiance_target
+from .slots import radiance_target
 
 # Halvings: the smallest level is 1/64 of the viewport (17 px of 1080), whose blur reaches
 # about a tenth of the screen, wide enough for a glow and cheap (each level a quarter of

@@ -20,7 +20,7 @@ import moderngl
 
 from .. import cache
 from ..errors import ContextError
-from .geometry import GBUFFER_UNITS, gbuffer_defines, normal_samplers
+from .slots import gbuffer_defines, normal_samplers
 
 # Per light, seven vec4 of the storage buffer (light_list.vert).
 LIGHT_VEC4S = 7
@@ -101,24 +101,19 @@ def calibrated_light_path(io, stage) -> str | None:
     if io.view.width * io.view.height < AUTO_MIN_PIXELS or io.gpu.light_count < AUTO_MIN_LIGHTS:
         return None
     candidates = [p for p in AUTO_PATHS if p != "compute" or compute_available(ctx)]
-    batches = io.shared("shadow.batches", [])
-    io.share("shadow.batches", [])        # shadow batches would render their maps once per run
     timings = {}
-    try:
-        for path in candidates:
-            samples = []
-            try:
-                for _ in range(AUTO_RUNS):
-                    ctx.finish()
-                    t0 = time.perf_counter()
-                    stage.run_path(io, path)
-                    ctx.finish()
-                    samples.append(time.perf_counter() - t0)
-            except ContextError:     # tiled's mask texture past the GPU's limit: not a candidate
-                continue
-            timings[path] = min(samples[1:])
-    finally:
-        io.share("shadow.batches", batches)
+    for path in candidates:
+        samples = []
+        try:
+            for _ in range(AUTO_RUNS):   # unshadowed lights only: batches would render maps each run
+                ctx.finish()
+                t0 = time.perf_counter()
+                stage.run_path(io, path, None)
+                ctx.finish()
+                samples.append(time.perf_counter() - t0)
+        except ContextError:     # tiled's mask texture past the GPU's limit: not a candidate
+            continue
+        timings[path] = min(samples[1:])
     best = min(timings, key=timings.get)
     stored = cache.read(CACHE_FILE)
     stored[_key(ctx)] = best
@@ -151,9 +146,11 @@ class ComputeLights:
         # Geometric growth: a scene that keeps adding lights reallocates rarely.
         self.buffer = ctx.buffer(reserve=max(size, 2 * old))
 
-    def run(self, io) -> None:
+    def run(self, io, shadows) -> None:
+        """Light every light into ``light`` (and ``light.specular``); ``shadows``: the
+        ShadowMaps of the shadowed lights, or None."""
         view, ctx, gpu = io.view, io.ctx, io.gpu
-        batches = io.shared("shadow.batches", [])
+        batches = shadows.batches if shadows is not None else []
         self._reserve(ctx, gpu.light_count + sum(b.count for b in batches))
         # The records: unshadowed lights first, then each shadow batch, as gs draws them.
         ranges = []                                  # (first record, count, batch or None)
@@ -193,7 +190,7 @@ class ComputeLights:
             while True:                              # more lights than one binding holds: in parts
                 base = start - start % ALIGN_LIGHTS
                 n = min(end - start, per_bind - (start - base))
-                self._dispatch(io, base, start - base, n, accumulate, shadows=bool(batches))
+                self._dispatch(io, base, start - base, n, accumulate, shadows if batches else None)
                 accumulate = True
                 start += n
                 if start >= end:
@@ -203,20 +200,17 @@ class ComputeLights:
         return io.programs.get("lighting/light_list.vert", defines={"SHADOWS": shadows},
                                varyings=LIGHT_VARYINGS)
 
-    def _dispatch(self, io, base: int, first: int, count: int, accumulate: bool, shadows: bool) -> None:
+    def _dispatch(self, io, base: int, first: int, count: int, accumulate: bool, shadows) -> None:
         s, view, ctx = io.settings, io.view, io.ctx
         rgb = s.specular == "rgb"
         # The shader clears a chunk's mask with one word an invocation.
         assert CHUNK % 32 == 0 and CHUNK // 32 <= TILE * TILE <= 1024, (TILE, CHUNK)
         cs = io.programs.compute("lighting/light.comp", defines={
-            "TILE": TILE, "CHUNK": CHUNK, "SPECULAR_RGB": rgb, "SHADOWS": shadows,
+            "TILE": TILE, "CHUNK": CHUNK, "SPECULAR_RGB": rgb, "SHADOWS": shadows is not None,
             "ACCUMULATE": accumulate, "IMAGE_FORMAT": s.light_buffer, **gbuffer_defines(s)})
         io.bind(cs, s_depth="depth", **normal_samplers(s))
-        if shadows:
-            pool = io.shared("shadow.pool")
-            pool.texture.use(GBUFFER_UNITS)          # the units before it are the G-buffer's
-            io.uniforms(cs, s_shadow=GBUFFER_UNITS, u_shadow_res=float(pool.resolution), u_esm_k=s.shadow.esm_k,
-                        u_bias=s.shadow.bias, u_view_to_world=view.view[:3, :3].T)
+        if shadows is not None:
+            shadows.uniforms(io, cs, s)
         io.uniforms(cs, u_first=first, u_count=count, u_size=(view.width, view.height),
                     u_viewport=(float(view.width), float(view.height)), **view.view_uniforms())
         self.buffer.bind_to_storage_buffer(0, offset=base * RECORD_BYTES,

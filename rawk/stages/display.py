@@ -11,7 +11,10 @@ class DisplayStage(Stage):
     name = "display"
 
     def reads(self, settings):
-        return ("hdr", "post")
+        return ("hdr",)
+
+    def optional_reads(self, settings):
+        return ("post",)   # a post effect's radiance, when one ran
 
     def writes(self, settings):
         return {"color": Target("rgba8")}

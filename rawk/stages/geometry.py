@@ -4,7 +4,7 @@ Each pixel's material id goes twice into the frame: into the stencil of the dept
 (RawK, Engel FMX 2011: later material passes touch only their own pixels by the stencil
 test) and into the albedo target's alpha, for passes that test it in the shader instead.
 
-The colour targets' formats are the setting ``gbuffer``'s (:data:`LAYOUTS`); what each
+The colour targets' formats are the setting ``gbuffer``'s (:data:`rawk.stages.slots.LAYOUTS`); what each
 channel holds and how it is encoded is ``glsl/include/gbuffer.glsl``'s, which every program
 that reads them includes with :func:`gbuffer_defines`.
 """
@@ -15,46 +15,9 @@ import numpy as np
 
 from ..gpu_scene import vertex_content
 from .base import Stage, Target
-
-# Material ids in the stencil and in gbuffer.albedo.a (exact in fp16 and as an 8-bit code:
-# at most 255). 0 is also what the stencil is cleared to, so pixels that hit nothing read as
-# opaque.
-MATERIAL_ID = {"opaque": 0, "skin": 1}
+from .slots import LAYOUTS, MATERIAL_ID, gbuffer_defines
 
 GL_ALWAYS, GL_KEEP, GL_REPLACE = 0x0207, 0x1E00, 0x1E01
-
-# The colour targets of each G-buffer layout (setting ``gbuffer``; their channels are those
-# of glsl/include/gbuffer.glsl). full: 8 + 8 + 8 bytes; compact: 4 + 4 + 4. Both add the R32F
-# depth and the depth-stencil zbuffer (4 + 4 bytes).
-LAYOUTS: dict[str, dict[str, Target]] = {
-    "full": {"gbuffer.normal": Target("rgba16f"),      # xyz view normal, w specular power
-             "gbuffer.albedo": Target("rgba16f"),      # rgb linear albedo, a material id
-             "gbuffer.specular": Target("rgba16f")},   # rgb specular colour
-    "compact": {"gbuffer.normal": Target("rg16"),      # octahedral view normal
-                "gbuffer.albedo": Target("rgba8"),     # rgb sqrt(albedo), a material id
-                "gbuffer.specular": Target("rgba8")},   # rgb sqrt(specular colour), a power
-}
-
-
-def gbuffer_defines(settings) -> dict[str, bool]:
-    """The defines glsl/include/gbuffer.glsl needs: every program that reads the G-buffer's
-    colour targets (or writes them) is built with these."""
-    return {"GBUFFER_COMPACT": settings.get("gbuffer") == "compact"}
-
-
-# Texture units 0 to GBUFFER_UNITS - 1 take the depth and the targets normal_samplers() names
-# in the light passes (io.bind assigns them in order); the shadow pool or tile masks the next.
-GBUFFER_UNITS = 3
-
-
-def normal_samplers(settings) -> dict[str, str]:
-    """The slots ``gbuffer_normal_power()`` reads, by sampler: the compact layout keeps the
-    specular power in the specular target's alpha."""
-    out = {"s_normal": "gbuffer.normal"}
-    if settings.get("gbuffer") == "compact":
-        out["s_specular"] = "gbuffer.specular"
-    return out
-
 
 # Per instance, INSTANCE_VEC4S vec4 vertex attributes (divisor 1) of one buffer, in this
 # order: model-view columns 0-3, normal-matrix columns 0-2 (w unused but the first's, which

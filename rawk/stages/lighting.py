@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import SettingsError
 from .base import Stage, Target
 from .compute import ComputeLights, calibrated_light_path, light_path
-from .geometry import GBUFFER_UNITS, gbuffer_defines, normal_samplers
+from .slots import gbuffer_defines, normal_samplers
 from .tiled import VEC4S, TiledLights, block_lights
 
 
@@ -38,6 +38,9 @@ class LightingStage(Stage):
         # compute pass reads only the G-buffer's, but falls back to the boxes without GL 4.3.
         return (*normal_samplers(settings).values(), "depth", "zbuffer")
 
+    def optional_reads(self, settings):
+        return ("shadows",)
+
     def writes(self, settings):
         out = {"light": Target(settings.light_buffer)}
         if settings.specular == "rgb":
@@ -57,14 +60,15 @@ class LightingStage(Stage):
         if path == "compute" and self.count_pixels:
             path = "gs"                         # light_fragments() counts the boxes' fragments
         io.stats["light_path"] = path
-        self.run_path(io, path)
+        self.run_path(io, path, io.value("shadows"))
 
-    def run_path(self, io, path: str) -> None:
-        """This frame's light buffer by ``path`` (gs, fullscreen, tiled or compute)."""
-        s, view, ctx = io.settings, io.view, io.ctx
+    def run_path(self, io, path: str, shadows) -> None:
+        """This frame's light buffer by ``path`` (gs, fullscreen, tiled or compute), with
+        the ``shadows`` slot's ShadowMaps (None: the unshadowed lights only)."""
+        s, ctx = io.settings, io.ctx
         if path == "compute":
             self._tiled.release()
-            self._compute.run(io)
+            self._compute.run(io, shadows)
             return
         self._compute.release()
         rgb = s.specular == "rgb"
@@ -82,18 +86,13 @@ class LightingStage(Stage):
                     prog = self._program(io, shadows=False)
                     self._begin(io, prog, fbo)
                     io.gpu.light_vao(prog).render(moderngl.POINTS, vertices=io.gpu.light_count)
-            batches = io.shared("shadow.batches", [])
-            if batches:
+            if shadows is not None and shadows.batches:
                 prog = self._program(io, shadows=True)
-                pool = io.shared("shadow.pool")
-                for batch in batches:
+                for batch in shadows.batches:
                     if batch.prepare is not None:   # renders this batch's maps: state is theirs
                         batch.prepare()
                     self._begin(io, prog, fbo)
-                    pool.texture.use(GBUFFER_UNITS)
-                    io.uniforms(prog, s_shadow=GBUFFER_UNITS, u_shadow_res=float(pool.resolution),
-                                u_esm_k=s.shadow.esm_k, u_bias=s.shadow.bias,
-                                u_view_to_world=view.view[:3, :3].T)
+                    shadows.uniforms(io, prog, s)
                     batch.vao(prog).render(moderngl.POINTS, vertices=batch.count)
         finally:
             fbo.depth_mask = depth_mask
@@ -108,8 +107,8 @@ class LightingStage(Stage):
                                         "COUNT_PIXELS": self.count_pixels, **gbuffer_defines(s)})
         ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
         io.bind(prog, s_depth="depth", **normal_samplers(s))
-        self._tiled.masks.use(GBUFFER_UNITS)
-        io.uniforms(prog, s_masks=GBUFFER_UNITS, u_tiles=tiles, u_tile=s.light_tile, u_range_word=words,
+        io.bind(prog, s_masks=self._tiled.masks)
+        io.uniforms(prog, u_tiles=tiles, u_tile=s.light_tile, u_range_word=words,
                     u_viewport=(view.width, view.height), **view.view_uniforms())
         if "Lights" in prog:
             prog["Lights"].binding = 0
@@ -160,12 +159,12 @@ def light_fragments(renderer, scene) -> np.ndarray:
     into the light buffer, which must be ``rgba32f`` for the counts to be exact."""
     if renderer.settings.light_buffer != "rgba32f":
         raise SettingsError("light_fragments: counts need light_buffer=rgba32f")
-    stage = next(st for st in renderer.pipeline.stages if isinstance(st, LightingStage))
+    stage = renderer.stage("lighting")
     stage.count_pixels = True
     try:
-        renderer.draw(scene)
+        renderer.draw(scene, keep=("light",))
     finally:
         stage.count_pixels = False
-    tex = renderer.pipeline.textures["light"]
+    tex = renderer.texture("light")
     light = np.frombuffer(tex.read(), np.float32).reshape(tex.height, tex.width, 4)
     return light[:, :, 0].copy()        # rows top-down (base.FLIP_Y)

@@ -2,28 +2,19 @@
 (and the display stage's ``color`` too when display runs right after it)."""
 from __future__ import annotations
 
-from .base import Stage, Target
-from .display import DisplayStage
-from .geometry import gbuffer_defines
-
-
-# ``hdr`` is fp32 whatever the light buffer: frame.hdr reads it back as float32, and an
-# fp16 target's conversion cost more than the rest of a 1080p readback (NVIDIA H100: 13 ms
-# for numpy's fp16 -> fp32, against 1.6 ms to read; BENCHMARKS.md).
-HDR = Target("rgba32f")
-
-
-def radiance_target(settings) -> Target:
-    """Format of the radiance targets the skin and bloom stages derive from ``hdr``: the
-    light buffer's precision, fp32 when the user asked for fp32."""
-    return Target("rgba32f" if settings.light_buffer == "rgba32f" else "rgba16f")
+from .base import Stage
+from .slots import HDR, gbuffer_defines
 
 
 class ResolveStage(Stage):
     name = "resolve"
 
     def reads(self, settings):
-        return ("gbuffer.albedo", "gbuffer.specular", "depth", "light", "light.specular")
+        return ("gbuffer.albedo", "depth")
+
+    def optional_reads(self, settings):
+        # No light stage with no lit light: the ambient term alone.
+        return ("gbuffer.specular", "light", "light.specular")
 
     def needed(self, scene, settings) -> bool:
         return settings.pipeline == "prepass"
@@ -33,7 +24,8 @@ class ResolveStage(Stage):
 
     def absorbs(self, following, settings) -> bool:
         # Right after resolve, display tone-maps exactly what resolve writes: one pass less.
-        return isinstance(following, DisplayStage)
+        # (any stage named display that offers defines() and uniforms(), as the built-in does)
+        return following.name == "display" and hasattr(following, "defines")
 
     def execute(self, io) -> None:
         has_light = io.has("light")

@@ -18,8 +18,6 @@ from __future__ import annotations
 import statistics
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
-
 import moderngl
 import numpy as np
 
@@ -27,7 +25,7 @@ from .. import cache
 from ..errors import ContextError, SettingsError
 from ..gpu_scene import LIGHT_ATTRS, pack_lights
 from .base import FRONT_FACE, Stage
-from .geometry import MATERIAL_ID
+from .slots import MATERIAL_ID, SHADOWS, Batch, ShadowMaps
 
 PATHS = ("gs", "vs", "sixpass")
 SHADOW_LIGHT_FORMAT = "3f 3f 3f 3f 3f 2f"      # gpu_scene's light row + (first layer, extent)
@@ -52,15 +50,6 @@ class Slot:
     signature: tuple = ()
     last_used: int = -1
     distance: float = 0.0
-
-
-@dataclass
-class Batch:
-    """Shadowed lights the light pass draws together, once ``prepare`` (if any) rendered
-    the maps they need; ``vao(program)`` gives their vertex array."""
-    count: int
-    prepare: Callable[[], None] | None
-    vao: Callable[[moderngl.Program], moderngl.VertexArray]
 
 
 class ShadowPool:
@@ -127,6 +116,9 @@ class ShadowStage(Stage):
 
     def needed(self, scene, settings) -> bool:
         return bool(scene.shadow_casting_lights())
+
+    def writes(self, settings):
+        return {"shadows": SHADOWS}
 
     @property
     def nbytes(self) -> int:
@@ -272,7 +264,11 @@ class ShadowStage(Stage):
                 todo += stale
             return todo
 
-        def render(todo) -> None:
+        def render(todo) -> None:   # timed as this stage's work, whichever pass calls it
+            with io.timed(self.name):
+                render_now(todo)
+
+        def render_now(todo) -> None:
             for i, slot, sig in todo:
                 self.render_map(io, path, lights[i], slot, occluders(i))
                 slot.signature = sig
@@ -286,15 +282,14 @@ class ShadowStage(Stage):
                               np.float32)
             rows = np.hstack([pack_lights([lights[i] for i in batch]), layers]).astype(np.float32)
             self._upload(n, rows, io.ctx)
-            if n == 0:   # the first batch's maps are this stage's work; later ones the light pass's
-                render(todo)
+            if n == 0:   # the first batch's maps now; later ones when a pass draws that batch
+                render_now(todo)
             out.append(Batch(len(rows), None if n == 0 else (lambda t=todo: render(t)),
                              (lambda prog, n=n: self._vao(prog, n, io.ctx))))
-        io.share("shadow.batches", out)
-        io.share("shadow.pool", pool)
         # After the light pass the last batch's maps are the resident ones (forward passes).
         last = batches[-1] if batches else []
-        io.share("shadow.layers", {id(lights[i]): 6 * by_light[id(lights[i])].index for i in last})
+        io.put("shadows", ShadowMaps(pool.texture, pool.resolution, out,
+                                     {id(lights[i]): 6 * by_light[id(lights[i])].index for i in last}))
         io.stats.update(shadow_maps_rendered=stats["rendered"], shadow_cache_bytes=pool.nbytes,
                         shadow_cache_resident=sum(sl.light_id >= 0 for sl in pool.slots),
                         shadow_cache_evictions=stats["evictions"], shadow_path=path,

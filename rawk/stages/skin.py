@@ -28,8 +28,7 @@ import moderngl
 import numpy as np
 
 from .base import OVER, Stage
-from .geometry import MATERIAL_ID, gbuffer_defines
-from .resolve import radiance_target
+from .slots import MATERIAL_ID, gbuffer_defines, radiance_target
 
 SKIN_ID = MATERIAL_ID["skin"]
 GL_EQUAL, GL_KEEP = 0x0202, 0x1E00
@@ -141,7 +140,10 @@ class SkinStage(Stage):
         self.mask = mask
 
     def reads(self, settings):
-        return ("gbuffer.albedo", "gbuffer.specular", "depth", "zbuffer", "light", "light.specular")
+        return ("gbuffer.albedo", "gbuffer.specular", "depth", "zbuffer")
+
+    def optional_reads(self, settings):
+        return ("light", "light.specular")
 
     def writes(self, settings):
         radiance = radiance_target(settings)

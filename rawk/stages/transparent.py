@@ -16,8 +16,7 @@ import numpy as np
 
 from ..errors import ContextError
 from .base import OVER, Stage, Target
-from .geometry import MATERIAL_ID
-from .resolve import HDR
+from .slots import HDR, MATERIAL_ID
 
 TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map, colour + layer
 PER_ROW = 204  # lights a texture row holds: 1020 texels, under GL 3.3's minimum size of 1024
@@ -40,6 +39,9 @@ class TransparentStage(Stage):
     def reads(self, settings):
         return ("zbuffer",)
 
+    def optional_reads(self, settings):
+        return ("shadows",)
+
     def writes(self, settings):
         # Drawn over "hdr" as it is (blending, not a copy); WBOIT's two sums are its own.
         out = {"hdr": OVER}
@@ -61,7 +63,8 @@ class TransparentStage(Stage):
         """Upload every item's light list; return each item's (first, count)."""
         view, scene = io.view, io.scene
         eye = np.asarray(view.camera.position, np.float64)
-        layers = io.shared("shadow.layers", {})
+        shadows = io.value("shadows")
+        layers = shadows.layers if shadows is not None else {}
         lights = [l for l in scene.lights if l.intensity > 0 and any(l.color)]
         # Each light's TEXELS * 4 floats once, then every (item, light) pair whose bounding
         # spheres meet, in item order and light order within an item (numpy, not a loop
@@ -114,16 +117,16 @@ class TransparentStage(Stage):
         """Upload the items' light lists and bind what the forward shader samples."""
         ctx, view, s = io.ctx, io.view, io.settings
         ranges = self._light_rows(io, items)
-        pool = io.shared("shadow.pool")
-        if pool is None and self._no_shadow is None:   # s_shadow must name an array texture
+        shadows = io.value("shadows")
+        if shadows is None and self._no_shadow is None:   # s_shadow must name an array texture
             self._no_shadow = ctx.texture_array((1, 1, 1), 1, dtype="f4")
-        (pool.texture if pool is not None else self._no_shadow).use(2)
-        self._lights.use(1)
+        io.bind(prog, s_lights=self._lights,
+                s_shadow=shadows.texture if shadows is not None else self._no_shadow)
         eye = np.asarray(view.camera.position, np.float64)
         io.uniforms(prog, u_view_proj=view.proj @ view.view, u_eye=tuple(map(float, eye)),
                     u_view_z=tuple(map(float, view.view[2])), **view.view_uniforms(world=True),
-                    u_ambient=tuple(io.scene.ambient), s_albedo=0, s_lights=1, s_shadow=2,
-                    u_shadow_res=float(pool.resolution if pool else 1), u_esm_k=s.shadow.esm_k,
+                    u_ambient=tuple(io.scene.ambient),
+                    u_shadow_res=float(shadows.resolution if shadows else 1), u_esm_k=s.shadow.esm_k,
                     u_bias=s.shadow.bias)
         return ranges
 
@@ -137,7 +140,7 @@ class TransparentStage(Stage):
                         u_specular=item.specular, u_power=item.power,
                         u_opacity=item.opacity if opacity is None else opacity,
                         u_mirrored=bool(flip), u_first=first, u_count=count)
-            item.texture.use(0)
+            io.bind(prog, s_albedo=item.texture)
             io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
 
     def execute(self, io) -> None:
@@ -192,6 +195,9 @@ class ForwardStage(TransparentStage):
     def reads(self, settings):
         return ()
 
+    def optional_reads(self, settings):
+        return ("shadows",)
+
     def writes(self, settings):
         return {"hdr": HDR, "depth": Target("r32f"), "zbuffer": Target("depth24s8")}
 
@@ -206,8 +212,9 @@ class ForwardStage(TransparentStage):
         if not items:
             return
         # With more shadowed lights than the pool holds, the light pass renders the later
-        # batches' maps; here the last batch's are made resident, as "shadow.layers" says.
-        for batch in io.shared("shadow.batches", []):
+        # batches' maps; here the last batch's are made resident, as ShadowMaps.layers says.
+        shadows = io.value("shadows")
+        for batch in shadows.batches if shadows is not None else []:
             if batch.prepare is not None:
                 batch.prepare()
         prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
