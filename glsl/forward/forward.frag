@@ -19,7 +19,7 @@ uniform float u_opacity;
 uniform bool u_mirrored;
 uniform vec3 u_ambient;
 uniform sampler2D s_albedo;
-uniform sampler2D s_lights;   // RGBA32F, 5 texels a light, PER_ROW lights a row (transparent.py)
+uniform sampler2D s_lights;   // RGBA32F, LIGHT_TEXELS texels a light, PER_ROW lights a row (transparent.py)
 uniform int u_first;
 uniform int u_count;
 uniform float u_bias;
@@ -47,7 +47,7 @@ void main() {
     vec3 p = v_position;
     vec3 lit = u_ambient * albedo;
     for (int i = u_first; i < u_first + u_count; ++i) {
-        ivec2 at = ivec2((i % PER_ROW) * 5, i / PER_ROW);     // PER_ROW lights a row
+        ivec2 at = ivec2((i % PER_ROW) * LIGHT_TEXELS, i / PER_ROW);
         vec4 t0 = texelFetch(s_lights, at, 0);                 // centre (eye-relative), extent
         mat3 to_unit = mat3(texelFetch(s_lights, at + ivec2(1, 0), 0).xyz,
                             texelFetch(s_lights, at + ivec2(2, 0), 0).xyz,

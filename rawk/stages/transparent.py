@@ -154,7 +154,7 @@ class TransparentStage(Stage):
             else:
                 items.sort(key=lambda it: -np.linalg.norm(it.sphere[:3] - eye))
         prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
-                               defines={"WBOIT": wboit, "OPAQUE": False, "PER_ROW": PER_ROW})
+                               defines={"WBOIT": wboit, "OPAQUE": False, "PER_ROW": PER_ROW, "LIGHT_TEXELS": TEXELS})
         ranges = self._begin(io, prog, items)
         if wboit:
             for slot, value in (("wboit.accum", (0.0, 0.0, 0.0, 1.0)), ("wboit.weight", (0.0,) * 4)):
@@ -218,7 +218,7 @@ class ForwardStage(TransparentStage):
             if batch.prepare is not None:
                 batch.prepare()
         prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
-                               defines={"WBOIT": False, "OPAQUE": True, "PER_ROW": PER_ROW})
+                               defines={"WBOIT": False, "OPAQUE": True, "PER_ROW": PER_ROW, "LIGHT_TEXELS": TEXELS})
         ranges = self._begin(io, prog, items)
         fbo.use()
         ctx.enable(moderngl.DEPTH_TEST)
