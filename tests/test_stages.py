@@ -12,7 +12,7 @@ import pytest
 import rawk
 from rawk.errors import PipelineError
 from rawk.meshes import primitive
-from rawk.pipeline import order
+from rawk.graph import order
 from rawk.stages import OVER, Stage, Target, Value, default_stages
 from rawk.timers import GpuTimers
 
