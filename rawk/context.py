@@ -68,7 +68,6 @@ class RawGL:
 
     FRAMEBUFFER = 0x8D40
     COLOR_ATTACHMENT0 = 0x8CE0
-    DEPTH_ATTACHMENT = 0x8D00
     STENCIL_TEST = 0x0B90
 
     def __init__(self, loader: Callable[[bytes], int] | None = None) -> None:
@@ -108,16 +107,6 @@ class RawGL:
     def flush(self) -> None:
         """``glFlush``: hand the queued commands to the GPU now (moderngl has only finish)."""
         self._fn("glFlush")()
-
-    def gen_framebuffer(self) -> int:
-        gen = self._fn("glGenFramebuffers", ctypes.c_int, ctypes.POINTER(ctypes.c_uint))
-        out = ctypes.c_uint(0)
-        gen(1, ctypes.byref(out))
-        return out.value
-
-    def delete_framebuffer(self, glo: int) -> None:
-        delete = self._fn("glDeleteFramebuffers", ctypes.c_int, ctypes.POINTER(ctypes.c_uint))
-        delete(1, ctypes.byref(ctypes.c_uint(glo)))
 
     # -- timer queries: 64-bit results and a non-blocking availability test, both of which
     # moderngl's Query lacks (its 32-bit result wraps after 4.29 s on slow software GL).

@@ -77,7 +77,6 @@ def assemble(name: str, defines: Mapping[str, object]) -> tuple[str, list[str]]:
 
 def _explain(log: str, files_by_stage: dict[str, list[str]]) -> str:
     """Rewrite the driver's ``N:LINE`` prefixes as ``glsl/file:LINE``."""
-    all_files = [f for fs in files_by_stage.values() for f in fs]
     lines = []
     for line in log.strip().splitlines():
         m = _LOG_LINE.match(line)
