@@ -28,6 +28,7 @@ from tqdm import tqdm
 
 from .context import create_headless
 from .errors import RawkError, install_hint
+from .model import LUMINANCE
 from .renderer import Renderer
 from .scene import Scene
 from .settings import _KEYS, Settings, options
@@ -92,7 +93,7 @@ def _without_shadows(scene: Scene):
 
 
 def shadow_mask(shadowed: np.ndarray, unshadowed: np.ndarray) -> np.ndarray:
-    lum = lambda c: c @ np.array([0.2126, 0.7152, 0.0722])
+    lum = lambda c: c @ np.array(LUMINANCE)
     return lum(shadowed) < (1 - SHADOW_EPS) * lum(unshadowed)
 
 

@@ -19,6 +19,7 @@ from dataclasses import dataclass, field, fields
 from typing import Any, Iterator, Mapping
 
 from .errors import SettingsError
+from .model import TONEMAPS
 
 PRESETS = ("fast", "balanced", "reference")
 
@@ -189,7 +190,7 @@ class DisplaySettings(_Group):
     tonemap: str = option(
         "Tone map applied to `frame.color` (never to `frame.hdr`): `linear` clamps, `reinhard` "
         "is x/(1+x), `aces` is Narkowicz's fit of the ACES filmic curve.", presets="aces",
-        choices=("linear", "reinhard", "aces"))
+        choices=tuple(TONEMAPS))
     exposure: float = option("Linear scale applied before the tone map.", presets=1.0,
                              lo=1e-6, hi=1e6, type=float)
     aa: str = option("Anti-aliasing of `frame.color`: `fxaa`, `mlaa` (edge detection, blend "

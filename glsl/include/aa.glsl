@@ -10,7 +10,8 @@ uniform sampler2D s_color;    // display colour, sRGB-encoded
 
 // Inverse of srgb_encode (IEC 61966-2-1).
 vec3 srgb_decode(vec3 c) {
-    return mix(c / 12.92, pow((c + 0.055) / 1.055, vec3(2.4)), step(vec3(0.04045), c));
+    return mix(c / SRGB_SLOPE, pow((c + SRGB_OFFSET) / SRGB_SCALE, vec3(SRGB_GAMMA)),
+               step(vec3(SRGB_DECODE_KNEE), c));
 }
 
 ivec2 aa_clamp(ivec2 p) { return clamp(p, ivec2(0), textureSize(s_color, 0) - 1); }

@@ -2,9 +2,8 @@
 radiance after post effects) when a post effect wrote it, else from ``hdr``."""
 from __future__ import annotations
 
+from ..model import TONEMAPS
 from .base import Stage, Target
-
-TONEMAPS = {"linear": 0, "reinhard": 1, "aces": 2}
 
 
 class DisplayStage(Stage):

@@ -27,6 +27,8 @@ from functools import lru_cache
 import moderngl
 import numpy as np
 
+# d'Eon's profile (DEON_*) and what sss.width maps to: rawk/model.py, shared with the reference.
+from ..model import DEON_VARIANCES, DEON_WEIGHTS, LUMINANCE, PROFILE_RADIUS_MM
 from .base import OVER, Stage
 from .geometry import MATERIAL_ID, gbuffer_defines
 from .resolve import radiance_target
@@ -34,14 +36,6 @@ from .resolve import radiance_target
 SKIN_ID = MATERIAL_ID["skin"]
 GL_EQUAL, GL_KEEP = 0x0202, 0x1E00
 MASKS = ("stencil", "discard")
-
-# d'Eon & Luebke 2007, table of GPU Gems 3 ch. 14 (NUMERICS A.7): the three-layer skin
-# profile as six Gaussians, variance in mm^2 and RGB weight; each channel sums to 1.
-DEON_VARIANCES = (0.0064, 0.0484, 0.187, 0.567, 1.99, 7.41)
-DEON_WEIGHTS = ((0.233, 0.455, 0.649), (0.100, 0.336, 0.344), (0.118, 0.198, 0.0),
-                (0.113, 0.007, 0.007), (0.358, 0.004, 0.0), (0.078, 0.0, 0.0))
-# What sss.width maps to: 3 sigma of the widest Gaussian, in mm.
-PROFILE_RADIUS_MM = 3.0 * math.sqrt(DEON_VARIANCES[-1])
 
 # Hable et al. 2009's 13 jittered taps (NUMERICS A.7, as in the ShaderX7 chapter's slides):
 # offset in the chapter's units and RGB weight. Tap 0 is direct light, taps 1-6 the mid
@@ -67,7 +61,7 @@ HABLE_TAPS = (
 # re-derives it. (Per channel the fit gives 0.45 red, 0.33 green and blue.)
 HABLE_MM = 0.378
 
-LUM = np.array([0.2126, 0.7152, 0.0722])
+LUM = np.array(LUMINANCE)
 
 
 def jittered_kernel(samples: int) -> tuple[np.ndarray, np.ndarray]:
