@@ -36,7 +36,7 @@ import trimesh
 
 from . import model
 from .errors import ContextError
-from .renderer import Frame, frame_meta, semantic_from_instance
+from .frame import Frame, frame_meta, semantic_from_instance
 from .scene import Camera, Light, Material, Scene
 from .settings import Settings
 

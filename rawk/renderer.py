@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import moderngl
@@ -11,41 +11,13 @@ import numpy as np
 
 from .context import RawGL, create_headless
 from .errors import ContextError, SettingsError
+from .frame import ALL_OUTPUTS, GBUFFER_OUTPUTS, OUTPUTS, Frame, frame_meta, semantic_from_instance
 from .pipeline import Pipeline, View
 from .scene import Camera, Scene, last_stamp
 from .settings import Settings
 from .stages import default_stages
 from .stages.base import FLIP_Y
 from .stages.geometry import gbuffer_defines
-
-
-@dataclass
-class Frame:
-    """One rendered frame. Arrays are H x W (x C), row 0 at the top; an output the render
-    was not asked for (``outputs=``) is None. The G-buffer outputs (normal, albedo,
-    instance, semantic) are of the opaque and skin surfaces: blended (transparent) objects
-    do not change them."""
-    color: np.ndarray | None   # uint8 RGB, display-ready
-    hdr: np.ndarray | None     # float32 linear radiance before post effects
-    depth: np.ndarray | None   # float32 linear view depth, inf where nothing was hit
-    stats: dict[str, Any] = field(default_factory=dict)
-    normal: np.ndarray | None = None     # float32 world-space unit normals, 0 where nothing was hit
-    albedo: np.ndarray | None = None     # float32 linear base colour, 0 where nothing was hit
-    instance: np.ndarray | None = None   # int32 MeshInstance.id, -1 where nothing was hit
-    semantic: np.ndarray | None = None   # int32 label id (meta["labels"]), -1 where nothing was hit
-    # The camera (K, poses, near/far, size, projection) and the instance/label tables.
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    def _repr_png_(self) -> bytes | None:
-        """Jupyter shows a Frame as its colour image."""
-        if self.color is None:
-            return None
-        import io
-
-        from PIL import Image
-        buf = io.BytesIO()
-        Image.fromarray(self.color).save(buf, format="PNG")
-        return buf.getvalue()
 
 
 _NUMPY = {"f1": np.uint8, "f2": np.float16, "f4": np.float32, "i4": np.int32}
@@ -55,10 +27,7 @@ _NUMPY = {"f1": np.uint8, "f2": np.float16, "f4": np.float32, "i4": np.int32}
 _OUTPUTS = {"color": ("color", 3), "hdr": ("hdr", 3), "depth": ("depth", 1),
             "normal": ("gbuffer.normal", 3), "albedo": ("gbuffer.albedo", 3),
             "instance": ("gbuffer.instance", 1), "semantic": ("gbuffer.instance", 1)}
-OUTPUTS = ("color", "hdr", "depth")                  # the default: what a frame is for viewing
-ALL_OUTPUTS = tuple(_OUTPUTS)
-# Read from the G-buffer: pipeline=forward has none.
-GBUFFER_OUTPUTS = ("normal", "albedo", "instance", "semantic")
+assert tuple(_OUTPUTS) == ALL_OUTPUTS
 
 
 def _wanted(outputs) -> list[str]:
@@ -75,27 +44,6 @@ def _wanted(outputs) -> list[str]:
 def _reads(wanted: list[str]) -> dict[str, int]:
     """The targets the outputs read, each once, with the channels kept."""
     return {_OUTPUTS[name][0]: _OUTPUTS[name][1] for name in wanted}
-
-
-def semantic_from_instance(instance: np.ndarray, table: dict[str, Any]) -> np.ndarray:
-    """The semantic image of an instance image: each id's mesh label's id, -1 stays -1."""
-    ids = np.array([m["id"] for m in table["instances"]], np.int64)
-    labels = np.array([table["labels"][m["label"]] for m in table["instances"]], np.int32)
-    order = np.argsort(ids)
-    ids, labels = ids[order], labels[order]
-    hit = instance >= 0
-    out = np.full(instance.shape, -1, np.int32)
-    if len(ids):
-        at = np.minimum(np.searchsorted(ids, instance[hit]), len(ids) - 1)
-        if not np.array_equal(ids[at], instance[hit]):
-            raise ContextError("semantic: the instance target holds an id no mesh has (a bug)")
-        out[hit] = labels[at]
-    return out
-
-
-def frame_meta(scene: Scene, camera: Camera, width: int, height: int) -> dict[str, Any]:
-    """What a dataset needs besides the images: the camera and the instance/label tables."""
-    return {"camera": camera.metadata(width, height), **scene.instance_table()}
 
 
 @dataclass(frozen=True)

@@ -1,8 +1,11 @@
 """One home for each fact: rawk/model.py's constants reach the GLSL as the literals the shaders
-had, and the settings and stages take theirs from it."""
+had, the settings, stages and reference take theirs from it, and the CPU reference (with
+rawk.frame) needs no OpenGL."""
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +15,65 @@ from rawk import model
 from rawk.shaders import assemble
 
 ROOT = Path(__file__).resolve().parent.parent
+
+_NO_GL = """
+import sys
+import numpy as np
+import rawk.reference
+from rawk.meshes import primitive
+assert "moderngl" not in sys.modules, "import rawk.reference loaded moderngl"
+import rawk
+scene = rawk.Scene(ambient=(0.1, 0.1, 0.1))
+scene.add_mesh(primitive("plane", size=(20.0, 20.0)), material=rawk.Material(albedo=(0.8, 0.6, 0.4)))
+scene.add_light(rawk.PointLight(position=(0.0, 1.0, 0.0), radius=3.0, shadows=True))
+scene.camera = rawk.Camera(position=(0.0, 2.0, 2.0), target=(0.0, 0.0, 0.0))
+frame = rawk.reference.render_reference(scene, 8, 6)
+assert isinstance(frame, rawk.Frame)
+assert frame.color.shape == (6, 8, 3) and frame.color.dtype == np.uint8
+assert np.isfinite(frame.depth).all() and frame.hdr.max() > 0.1
+assert (frame.instance >= 0).all() and (frame.semantic >= 0).all()
+assert "moderngl" not in sys.modules, "rendering with rawk.reference loaded moderngl"
+print("ok")
+"""
+
+
+def test_the_reference_imports_and_renders_without_opengl():
+    run = subprocess.run([sys.executable, "-c", _NO_GL], cwd=ROOT, capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "ok"
+
+
+def test_the_gl_names_load_on_first_use():
+    code = ("import sys, rawk\nassert 'moderngl' not in sys.modules\n"
+            "from rawk import Renderer\nassert 'moderngl' in sys.modules\n"
+            "import rawk.renderer\nassert rawk.Renderer is Renderer is rawk.renderer.Renderer\n"
+            "assert rawk.renderer.Frame is rawk.Frame\nprint('ok')")
+    run = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         timeout=300)
+    assert run.returncode == 0, run.stderr
+
+
+def test_the_package_names_resolve():
+    import rawk.frame
+    import rawk.renderer
+    for name in rawk.__all__:
+        assert getattr(rawk, name) is not None
+    assert set(rawk.__all__) <= set(dir(rawk))
+    assert rawk.renderer.Frame is rawk.frame.Frame is rawk.Frame
+    assert rawk.renderer.ALL_OUTPUTS == rawk.frame.ALL_OUTPUTS
+    assert rawk.renderer.OUTPUTS == rawk.frame.OUTPUTS == ("color", "hdr", "depth")
+    assert rawk.renderer.frame_meta is rawk.frame.frame_meta
+    assert rawk.renderer.semantic_from_instance is rawk.frame.semantic_from_instance
+    fields = [f for f in rawk.Frame.__dataclass_fields__ if f not in ("stats", "meta")]
+    assert tuple(fields) == rawk.frame.ALL_OUTPUTS
+    try:
+        rawk.no_such_name
+    except AttributeError:
+        pass
+    else:
+        raise AssertionError("rawk.no_such_name resolved")
+
 
 def test_glsl_gets_the_literals_the_shaders_were_written_with():
     """Each float goes to GLSL as the text it was written as, so float32 sees the same value."""
