@@ -111,6 +111,7 @@ def test_the_shaders_use_the_model_names():
 
 
 def test_tone_maps_and_skin_profile_have_one_home():
+    from rawk.reference_screen import DEON_VARIANCES, DEON_WEIGHTS
     from rawk.settings import options
     from rawk.stages import display, skin
     assert dict(options())["tonemap"]["choices"] == tuple(model.TONEMAPS)
@@ -119,6 +120,8 @@ def test_tone_maps_and_skin_profile_have_one_home():
         assert display.DisplayStage.defines(rawk.Settings(tonemap=name)) == {"TONEMAP": code}
     assert skin.DEON_VARIANCES is model.DEON_VARIANCES and skin.DEON_WEIGHTS is model.DEON_WEIGHTS
     assert skin.PROFILE_RADIUS_MM == model.PROFILE_RADIUS_MM == 3.0 * np.sqrt(7.41)
+    assert np.array_equal(DEON_VARIANCES, model.DEON_VARIANCES)
+    assert np.array_equal(DEON_WEIGHTS, model.DEON_WEIGHTS)
     assert np.allclose(np.sum(model.DEON_WEIGHTS, axis=0), 1.0, atol=2e-3)
     assert np.array_equal(skin.LUM, model.LUMINANCE)
     assert sum(model.LUMINANCE) == 1.0

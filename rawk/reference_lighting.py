@@ -1,0 +1,232 @@
+"""The exact lighting and shadow model of rawk.reference (docs/scene-format.md), in float64:
+the scene's triangles and lights, the shading inputs where a ray hits a surface, and there
+each light's ellipsoidal attenuation, N·L and Blinn-Phong lobe, with shadows by a ray cast to
+the light's centre.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import model
+from .model import SRGB_DECODE_KNEE, SRGB_GAMMA, SRGB_OFFSET, SRGB_SCALE, SRGB_SLOPE
+from .reference_rays import BATCH, Caster
+from .scene import Light, Material, Scene
+
+
+@dataclass(frozen=True)
+class Triangles:
+    """Every shaded triangle of the scene in world space, with per-corner attributes."""
+
+    v0: np.ndarray          # (T, 3) first corner
+    e1: np.ndarray          # (T, 3) second corner − first
+    e2: np.ndarray          # (T, 3) third corner − first
+    normals: np.ndarray     # (T, 3, 3) corner normals (normal matrix applied, not unit)
+    texcoords: np.ndarray   # (T, 3, 2)
+    colors: np.ndarray      # (T, 3, 3) linear vertex colours (1 where a mesh has none)
+    facing: np.ndarray      # (T,) +1, or −1 where the world matrix mirrors (winding flips)
+    material: np.ndarray    # (T,) index into materials
+    materials: list[Material]
+    instance: np.ndarray    # (T,) the MeshInstance id
+
+    @classmethod
+    def of(cls, scene: Scene, blended: bool = False) -> Triangles | None:
+        """The opaque (and skin) triangles, or with ``blended`` the transparent ones."""
+        rows: list[tuple] = []
+        materials: list[Material] = []
+        for instance in scene.meshes:
+            for part, material in zip(instance.parts, instance.part_materials()):
+                if (material.kind == "transparent") != blended:
+                    continue
+                g = part.geometry
+                m = instance.transform @ part.transform
+                idx = g.indices.astype(np.int64)
+                corners = (g.positions.astype(np.float64) @ m[:3, :3].T + m[:3, 3])[idx]
+                normals = (g.normals.astype(np.float64) @ np.linalg.inv(m[:3, :3]))[idx]
+                texcoords = (np.zeros((len(idx), 3, 2)) if g.texcoords is None
+                             else g.texcoords.astype(np.float64)[idx])
+                colors = (np.ones((len(idx), 3, 3)) if g.colors is None
+                          else g.colors.astype(np.float64)[idx])
+                facing = np.full(len(idx), -1.0 if np.linalg.det(m[:3, :3]) < 0 else 1.0)
+                rows.append((corners, normals, texcoords, colors, facing,
+                             np.full(len(idx), len(materials)), np.full(len(idx), instance.id)))
+                materials.append(material)
+        if not rows:
+            return None
+        corners, normals, texcoords, colors, facing, index, ids = (np.concatenate(c)
+                                                                   for c in zip(*rows))
+        return cls(corners[:, 0], corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0],
+                   normals, texcoords, colors, facing, index, materials, ids.astype(np.int32))
+
+    def scale(self) -> float:
+        """The bounding-box diagonal of all triangles."""
+        pts = np.concatenate([self.v0, self.v0 + self.e1, self.v0 + self.e2])
+        return float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+
+
+@dataclass(frozen=True)
+class Lights:
+    centre: np.ndarray      # (L, 3)
+    to_unit: np.ndarray     # (L, 3, 3) diag(1/r) Rᵀ: world offset → unit-sphere coordinates
+    colour: np.ndarray      # (L, 3) colour × intensity
+    reach: np.ndarray       # (L,) largest radius: the bounding sphere
+    shadows: np.ndarray     # (L,) bool
+
+    @classmethod
+    def of(cls, lights: tuple[Light, ...]) -> Lights:
+        lights = [light for light in lights if light.intensity > 0 and any(light.color)]
+        radii = np.array([light.radii for light in lights]).reshape(-1, 3)
+        rotations = np.array([light.rotation_matrix() for light in lights]).reshape(-1, 3, 3)
+        return cls(np.array([light.position for light in lights]).reshape(-1, 3),
+                   rotations.transpose(0, 2, 1) / radii[:, :, None],
+                   np.array([np.multiply(light.color, light.intensity)
+                             for light in lights]).reshape(-1, 3),
+                   radii.max(axis=1), np.array([light.shadows for light in lights], bool))
+
+
+# --------------------------------------------------------------------------- shading
+
+
+def srgb_decode(c: np.ndarray) -> np.ndarray:
+    """sRGB-encoded to linear, as GL decodes an sRGB texture's texels."""
+    return np.where(c <= SRGB_DECODE_KNEE, c / SRGB_SLOPE, ((c + SRGB_OFFSET) / SRGB_SCALE) ** SRGB_GAMMA)
+
+
+def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear, repeat-wrapped, linear RGB at uv (v = 0 at the image's bottom row); texels
+    are decoded from sRGB before filtering, as GL does for an sRGB texture."""
+    h, w = texture.shape[:2]
+    x = uv[:, 0] * w - 0.5
+    y = (1.0 - uv[:, 1]) * h - 0.5          # image rows run top-first
+    x0, y0 = np.floor(x), np.floor(y)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+
+    def texel(dy: int, dx: int) -> np.ndarray:
+        return srgb_decode(texture[(y0 + dy) % h, (x0 + dx) % w, :3] / 255.0)
+
+    return ((texel(0, 0) * (1 - fx) + texel(0, 1) * fx) * (1 - fy)
+            + (texel(1, 0) * (1 - fx) + texel(1, 1) * fx) * fy)
+
+
+@dataclass(frozen=True)
+class Surface:
+    """The shading inputs at each ray hit (of the primary rays, or of a blended layer)."""
+
+    points: np.ndarray      # (P, 3)
+    normals: np.ndarray     # (P, 3) unit, facing the viewer's side of the surface
+    views: np.ndarray       # (P, 3) unit, towards the eye
+    eye_distance: np.ndarray  # (P,)
+    albedo: np.ndarray      # (P, 3)
+    specular: np.ndarray    # (P, 3)
+    power: np.ndarray       # (P,)
+
+    @classmethod
+    def at(cls, tris: Triangles, k: np.ndarray, u: np.ndarray, v: np.ndarray,
+           points: np.ndarray, eye: np.ndarray) -> Surface:
+        """``eye``: each point's ray origin (the view vector points back along the ray)."""
+        w = np.stack([1.0 - u - v, u, v], axis=1)[:, :, None]     # corner weights
+
+        views = eye - points
+        eye_distance = np.linalg.norm(views, axis=1)
+        views /= eye_distance[:, None]
+        # The outward face normal, as the winding and the mirroring define it.
+        face = np.cross(tris.e1[k], tris.e2[k]) * tris.facing[k, None]
+        face /= np.linalg.norm(face, axis=1, keepdims=True)
+        n = (tris.normals[k] * w).sum(axis=1)
+        length = np.linalg.norm(n, axis=1, keepdims=True)
+        # Opposite corner normals can interpolate to zero: use the face normal there.
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n = np.where(length > 1e-12, n / length, face)
+        # Two-sided, like the G-buffer: seen from its back, a surface shows its back.
+        n *= np.where(np.einsum("ij,ij->i", face, views) < 0, -1.0, 1.0)[:, None]
+
+        albedo = (tris.colors[k] * w).sum(axis=1)
+        specular = np.empty_like(albedo)
+        power = np.empty(len(k))
+        index = tris.material[k]
+        for i, material in enumerate(tris.materials):
+            sel = index == i
+            if not sel.any():
+                continue
+            albedo[sel] *= material.albedo
+            if material.texture is not None:
+                albedo[sel] *= sample_texture(material.texture, (tris.texcoords[k[sel]] * w[sel]).sum(1))
+            specular[sel] = material.specular_rgb
+            power[sel] = material.specular_power
+        return cls(points, n, views, eye_distance, albedo, specular, power)
+
+    def subset(self, sel: np.ndarray) -> Surface:
+        return Surface(*(getattr(self, f.name)[sel] for f in dataclasses.fields(self)))
+
+
+def light_sums(s: Surface, lights: Lights, caster: Caster,
+               offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """At each surface point: Σ Att·Vis·max(N·L,0)·C (diffuse light) and
+    Σ Att·Vis·max(N·L,0)·max(N·H,0)^n·C (specular light)."""
+    count = len(s.points)
+    diffuse, specular = np.zeros((count, 3)), np.zeros((count, 3))
+    # Lights whose bounding sphere misses the points' box cannot reach any of them.
+    gap = (np.maximum(s.points.min(axis=0) - lights.centre, 0.0)
+           + np.maximum(lights.centre - s.points.max(axis=0), 0.0))
+    with np.errstate(over="ignore"):            # a huge radius squares to inf: kept
+        near = np.flatnonzero((gap ** 2).sum(axis=1) < lights.reach ** 2)
+    step = max(1, BATCH // count)
+    for start in range(0, len(near), step):
+        ids = near[start:start + step]
+        # Degenerate radii (NUMERICS A.8) overflow d² to inf or NaN: both fail `d² < 1`.
+        with np.errstate(over="ignore", invalid="ignore"):
+            offsets = s.points[None] - lights.centre[ids, None]
+            u = offsets @ lights.to_unit[ids].transpose(0, 2, 1)    # rows: diag(1/r) Rᵀ (p − c)
+            d2 = (u * u).sum(axis=2)
+        li, p = np.nonzero(d2 < 1.0)            # only pixels inside each light's ellipsoid
+        att = (1.0 - d2[li, p]) ** 2
+        li = ids[li]
+
+        to_light = lights.centre[li] - s.points[p]
+        dist = np.linalg.norm(to_light, axis=1, keepdims=True)
+        n = s.normals[p]
+        # At (or a hair from) the centre the light has no direction: lit head-on, as on the GPU.
+        with np.errstate(invalid="ignore", divide="ignore"):
+            l = np.where(dist <= model.HEAD_ON * s.eye_distance[p, None], n, to_light / dist)
+        n_dot_l = np.einsum("ij,ij->i", n, l)
+        lit = n_dot_l > 0
+        li, p, att, n_dot_l, l, n, dist = (a[lit] for a in (li, p, att, n_dot_l, l, n, dist))
+
+        h = l + s.views[p]
+        h_len = np.linalg.norm(h, axis=1)
+        # l == −v leaves the half vector undefined: no highlight there, as on the GPU.
+        with np.errstate(invalid="ignore", divide="ignore"):
+            n_dot_h = np.where(h_len > 0, np.einsum("ij,ij->i", n, h) / h_len, 0.0)
+        # numpy's 0**0 = 1 and 0**n = 0 (n > 0) are the GPU's conventions for the lobe.
+        lobe = np.maximum(n_dot_h, 0.0) ** s.power[p]
+
+        weight = att * n_dot_l
+        cast = np.flatnonzero(lights.shadows[li] & (dist[:, 0] > 0))
+        if len(cast):
+            origins = s.points[p[cast]] + offset * n[cast]
+            blocked = caster.first_hit(origins, lights.centre[li[cast]] - origins, 0.0, 1.0)[0]
+            weight[cast[blocked >= 0]] = 0.0
+
+        for c in range(3):
+            contribution = weight * lights.colour[li, c]
+            diffuse[:, c] += np.bincount(p, contribution, minlength=count)
+            specular[:, c] += np.bincount(p, contribution * lobe, minlength=count)
+    return diffuse, specular
+
+
+def shade(scene: Scene, s: Surface, tiles: np.ndarray, caster: Caster,
+          offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """Radiance of the exact model at each surface point, and its diffuse part (what skin
+    scatters); lights are culled per screen tile."""
+    lights = Lights.of(scene.lights)
+    light_diffuse, light_specular = np.zeros_like(s.points), np.zeros_like(s.points)
+    if len(lights.centre):
+        order = np.argsort(tiles, kind="stable")
+        for sel in np.split(order, np.flatnonzero(np.diff(tiles[order])) + 1):
+            light_diffuse[sel], light_specular[sel] = light_sums(s.subset(sel), lights, caster,
+                                                                 offset)
+    diffuse = light_diffuse * s.albedo
+    return np.asarray(scene.ambient) * s.albedo + diffuse + light_specular * s.specular, diffuse
