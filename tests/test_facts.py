@@ -65,7 +65,7 @@ def test_the_package_names_resolve():
     assert rawk.renderer.OUTPUTS == rawk.frame.OUTPUTS == ("color", "hdr", "depth")
     assert rawk.renderer.frame_meta is rawk.frame.frame_meta
     assert rawk.renderer.semantic_from_instance is rawk.frame.semantic_from_instance
-    fields = [f for f in rawk.Frame.__dataclass_fields__ if f not in ("stats", "meta")]
+    fields = [f for f in rawk.Frame.__dataclass_fields__ if f not in ("stats", "meta", "slots")]
     assert tuple(fields) == rawk.frame.ALL_OUTPUTS
     try:
         rawk.no_such_name
