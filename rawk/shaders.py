@@ -6,9 +6,18 @@ A source is assembled as ``#version 330 core`` (``#version 430 core`` for a comp
 (once per program). Every chunk starts with
 ``#line 1 <n>`` where n indexes the list of files, so a driver message like ``3:12(5)``
 maps back to ``glsl/include/lighting.glsl`` line 12.
+
+A name is a file of ``glsl/`` (``"post/bloom_up.frag"``) or a user's own GLSL file: a
+:class:`pathlib.Path`, an absolute path, or a relative path that names no file of ``glsl/``
+but a file on disk (a custom stage's shader next to its module). A user's file is read
+afresh each time a program is built from it; its ``#include "include/x.glsl"`` still resolve
+to rawk's includes, and driver messages name it by its path. :func:`source` gives a file's
+text with its includes inlined, for a program rawk does not build (your own moderngl
+program sampling rawk's shadow maps through ``include/shadow_lookup.glsl``).
 """
 from __future__ import annotations
 
+import os
 import re
 from enum import Enum
 from functools import lru_cache
@@ -33,13 +42,67 @@ def _root():
         return Path(__file__).resolve().parent.parent / "glsl"
 
 
+def _user_file(name: "str | os.PathLike") -> Path | None:
+    """The user's file ``name`` names (made absolute), or None for a file of rawk's glsl/."""
+    if isinstance(name, os.PathLike) or os.path.isabs(name):
+        return Path(name).absolute()
+    if not _root().joinpath(name).is_file() and Path(name).is_file():
+        return Path(name).absolute()
+    return None
+
+
+def read(name: "str | os.PathLike") -> str:
+    """The text of ``glsl/<name>``, or of a user's GLSL file (read each time: it may change)."""
+    path = _user_file(name)
+    if path is None:
+        return _read_rawk(name)
+    try:
+        return path.read_text()
+    except (FileNotFoundError, IsADirectoryError, NotADirectoryError):
+        raise ContextError(f"shader file {path} is missing (a user's GLSL file: a Path or an "
+                           "absolute path, outside rawk's glsl/)") from None
+
+
 @lru_cache(maxsize=None)
-def read(name: str) -> str:
+def _read_rawk(name: str) -> str:
     path = _root().joinpath(name)
     try:
         return path.read_text()
     except FileNotFoundError:
         raise ContextError(f"shader file glsl/{name} is missing from the installation") from None
+
+
+def _name(name: "str | os.PathLike | None") -> str | None:
+    """A program's file as the loader keeps it: a Path as its absolute path."""
+    return str(Path(name).absolute()) if isinstance(name, os.PathLike) else name
+
+
+def _key(name: "str | os.PathLike") -> str:
+    """A file's entry in the list ``#line`` numbers index: a user's file by its absolute path."""
+    path = _user_file(name)
+    return name if path is None else str(path)
+
+
+def source(name: "str | os.PathLike") -> str:
+    """The text of ``glsl/<name>`` (or a user's file) with each ``#include`` inlined once and
+    no ``#version``, ``#define`` or ``#line``: to put after your own ``#version`` line in a
+    program rawk does not build (``source("include/shadow_lookup.glsl")``)."""
+    seen: list[str] = []
+
+    def inline(fname) -> list[str]:
+        seen.append(_key(fname))
+        out = []
+        for line in read(fname).splitlines():
+            m = _INCLUDE.match(line)
+            if m is None:
+                out.append(line)
+                continue
+            inc = m.group(1) if m.group(1).startswith("include/") else "include/" + m.group(1)
+            if inc not in seen:
+                out += inline(inc)
+        return out
+
+    return "\n".join(inline(name)) + "\n"
 
 
 def _define_value(value) -> str:
@@ -57,9 +120,9 @@ def assemble(name: str, defines: Mapping[str, object]) -> tuple[str, list[str]]:
     out = ["#version 430 core" if name.endswith(".comp") else "#version 330 core"]
     out += [f"#define {k} {_define_value(v)}" for k, v in sorted({**model.GLSL, **defines}.items())]
 
-    def emit(fname: str) -> None:
+    def emit(fname) -> None:
         index = len(files)
-        files.append(fname)
+        files.append(_key(fname))
         out.append(f"#line 1 {index}")
         for lineno, line in enumerate(read(fname).splitlines(), start=1):
             m = _INCLUDE.match(line)
@@ -85,7 +148,8 @@ def _explain(log: str, files_by_stage: dict[str, list[str]]) -> str:
             idx, lineno = int(m.group(1)), m.group(2)
             # The index is per stage; report every file it could mean when ambiguous.
             names = sorted({fs[idx] for fs in files_by_stage.values() if idx < len(fs)})
-            where = " or ".join(f"glsl/{n}:{lineno}" for n in names) or f"{idx}:{lineno}"
+            where = " or ".join(f"{n if os.path.isabs(n) else 'glsl/' + n}:{lineno}"
+                                for n in names) or f"{idx}:{lineno}"
             line = f"{where}: {line[m.end():].lstrip('():, ')}"
         lines.append(line)
     return "\n".join(lines) if lines else "(no driver message)"
@@ -100,6 +164,7 @@ class ProgramCache:
 
     def get(self, vertex: str, fragment: str | None = None, geometry: str | None = None,
             defines: Mapping[str, object] | None = None, varyings: tuple[str, ...] = ()) -> moderngl.Program:
+        vertex, fragment, geometry = _name(vertex), _name(fragment), _name(geometry)
         defines = dict(defines or {})
         key = (vertex, fragment, geometry, tuple(sorted((k, _define_value(v)) for k, v in defines.items())),
                tuple(varyings))
@@ -121,6 +186,7 @@ class ProgramCache:
 
     def compute(self, name: str, defines: Mapping[str, object] | None = None) -> moderngl.ComputeShader:
         """The compute shader ``glsl/<name>`` (GL 4.3), built once per set of defines."""
+        name = _name(name)
         defines = dict(defines or {})
         key = ("compute", name, tuple(sorted((k, _define_value(v)) for k, v in defines.items())))
         prog = self._cache.get(key)
