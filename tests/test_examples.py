@@ -91,3 +91,18 @@ def test_dataset_writes_colour_depth_normals_instances_and_intrinsics(tmp_path):
         normal = np.load(out / f"{i:04d}_normal.npy")
         floor = ids == 0
         np.testing.assert_allclose(normal[floor], np.broadcast_to([0, 1, 0], normal[floor].shape), atol=1e-3)
+
+
+def test_custom_stage_writes_a_graded_and_a_plain_picture(tmp_path):
+    run_example("custom_stage.py", *SIZE, "--out", "out/graded.png", cwd=tmp_path)
+    graded, plain = picture(tmp_path / "out" / "graded.png"), picture(tmp_path / "out" / "graded_plain.png")
+    assert_lit(graded)
+    assert_lit(plain)
+    assert np.abs(graded - plain).mean() > 1, "the grade shows in the displayed colour"
+
+
+def test_shadows_in_your_shader_draws_in_a_window(tmp_path):
+    run = xvfb([sys.executable, str(EXAMPLES / "shadows_in_your_shader.py"), "--frames", "2",
+                "--screenshot", "shot.png", *SIZE], cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert_lit(picture(tmp_path / "shot.png"))
