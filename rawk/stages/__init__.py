@@ -14,6 +14,7 @@ from .lighting import LightingStage
 from .resolve import ResolveStage
 from .shadows import ShadowStage
 from .skin import SkinStage
+from .table import stage_table
 from .slots import HDR, LAYOUTS, MATERIAL_ID, Batch, ShadowMaps, gbuffer_defines, radiance_target
 from .transparent import ForwardStage, TransparentStage
 
@@ -25,6 +26,6 @@ def default_stages() -> list[Stage]:
 
 
 __all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FrameIO", "View", "ShadowMaps", "Batch",
-           "HDR", "LAYOUTS", "MATERIAL_ID", "gbuffer_defines", "radiance_target", "default_stages",
+           "HDR", "LAYOUTS", "MATERIAL_ID", "gbuffer_defines", "radiance_target", "default_stages", "stage_table",
            "GeometryStage", "ShadowStage", "LightingStage", "ResolveStage", "ForwardStage", "SkinStage",
            "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]
