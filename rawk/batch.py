@@ -58,8 +58,8 @@ from .outputs import DEPTH_PNG_SCALE, FILE_TYPES, encode, for_file
 from .paths import (OutputPlan, check_text, confined, file_digest, open_regular, read_regular,
                     remove_stale_temporaries, show, write_real)
 from .renderer import OUTPUTS as FRAME_OUTPUTS, Frame, Renderer
-from .scene import (_MAX_SCENE_FILE_BYTES, CAMERA_KEYS, MAX_JSON_VALUES, Camera, FieldError,
-                    Scene, _JsonObject, camera_from_spec)
+from .scene import CAMERA_KEYS, MAX_JSON_VALUES, Camera, FieldError, Scene, camera_from_spec
+from .scene.loader import JsonObject as _JsonObject, MAX_SCENE_FILE_BYTES as _MAX_SCENE_FILE_BYTES
 from .settings import Settings, validate_overrides
 
 __all__ = ["MANIFEST", "FrameResult", "Job", "read_jobs", "render_many"]

@@ -1,9 +1,9 @@
 """The reference of scene files and job files, generated from the loader's own metadata.
 
 The tables of ``docs/scene-format.md`` and the JSON Schemas (draft 2020-12) in
-``rawk/schemas/`` are built here from what the loader validates with: the ``_Field``
+``rawk/schemas/`` are built here from what the loader validates with: the ``Field``
 descriptions of each class's fields, the defaults of its constructor, the primitives'
-parameters (:func:`rawk.meshes.primitive_fields`), the settings metadata
+parameters (:func:`rawk.primitives.primitive_fields`), the settings metadata
 (:func:`rawk.settings.options`) and the job keys of :mod:`rawk.batch`. After changing any
 of those, regenerate both (a test fails until they match)::
 
@@ -24,8 +24,16 @@ import sys
 from pathlib import Path
 from typing import Any, NamedTuple
 
-from rawk import batch, meshes, scene
-from rawk.scene import FLOAT32_MAX, Camera, Material, MeshInstance, Scene
+from rawk import batch, meshes
+from rawk.primitives import DEFAULTS, PRIMITIVES, SEGMENTS, primitive_fields
+from rawk.scene.camera import POSE_FIELDS, Camera
+from rawk.scene.instance import MeshInstance
+from rawk.scene.lights import LIGHT_TYPES
+from rawk.scene.loader import MAX_SCENE_FILE_BYTES
+from rawk.scene.material import Material
+from rawk.scene.scene import Scene
+from rawk.scene.transforms import TRANSFORM_FIELDS, transform_matrix
+from rawk.scene.values import FLOAT32_MAX, Field, matrix4
 from rawk.settings import Settings, options
 
 __all__ = ["DOC", "SCHEMA_DIR", "job_schema", "render_doc", "scene_schema", "tables", "write"]
@@ -45,7 +53,7 @@ _FILE_ONLY = {
 }
 _FILE_ONLY_DEFAULTS = {"materials": {}, "meshes": [], "lights": []}
 _MESH_SOURCE = {
-    "primitive": ({"enum": list(meshes.PRIMITIVES)}, "A built-in shape; its parameters are in the next table."),
+    "primitive": ({"enum": list(PRIMITIVES)}, "A built-in shape; its parameters are in the next table."),
     "path": ({"type": "string"}, "A model file (glTF, GLB, OBJ, PLY or STL), relative to the "
                                  "scene file; its parts keep their own materials and node "
                                  "transforms."),
@@ -86,8 +94,8 @@ def _field_rows(fields: dict, signature: inspect.Signature, required_ok: bool = 
         if key in exclude or key not in fields:
             continue
         field = fields[key]
-        if not isinstance(field, scene._Field):
-            raise TypeError(f"field {key!r} has no description: declare it as a _Field")
+        if not isinstance(field, Field):
+            raise TypeError(f"field {key!r} has no description: declare it as a Field")
         if field.file is False:
             continue
         required = param.default is inspect.Parameter.empty
@@ -108,7 +116,7 @@ def _camera_rows() -> list[Row]:
     """A camera's keys: the Camera fields, then the pose that may place it instead (so no
     key is required by itself: _camera_object says which sets are)."""
     rows = _class_rows(Camera, required_ok=False)
-    for key, field in scene.POSE_FIELDS.items():
+    for key, field in POSE_FIELDS.items():
         rows.append(Row(key, field.schema, False, field.default, key != "convention", field.unit,
                         field.doc))
     return rows
@@ -127,31 +135,25 @@ def _camera_object(rows: list[Row], placed: bool) -> dict:
 
 
 def _top_rows() -> list[Row]:
-    fields = {r.key: r for r in _class_rows(Scene)}
+    """The scene file's keys: the format version, the Scene's fields, then what it holds."""
     rows = []
-    for key in scene._TOP_KEYS:
-        if key in fields:
-            rows.append(fields[key])
-        elif key in _FILE_ONLY:
-            schema, doc = _FILE_ONLY[key]
-            default = _FILE_ONLY_DEFAULTS.get(key)
-            rows.append(Row(key, schema, default is None, default, False, "", doc))
-        else:
-            raise KeyError(f"top-level key {key!r} of the loader is not described here")
-    return rows
+    for key, (schema, doc) in _FILE_ONLY.items():
+        default = _FILE_ONLY_DEFAULTS.get(key)
+        rows.append(Row(key, schema, default is None, default, False, "", doc))
+    return rows[:1] + _class_rows(Scene) + rows[1:]
 
 
 def _primitive_rows() -> list[tuple[Row, tuple[str, ...]]]:
     """(row, the primitives that take it) of each primitive parameter."""
-    fields, out = meshes.primitive_fields(), []
-    for key in dict.fromkeys(k for ps in meshes.PRIMITIVES.values() for k in ps):
-        kinds = tuple(k for k, ps in meshes.PRIMITIVES.items() if key in ps)
+    fields, out = primitive_fields(), []
+    for key in dict.fromkeys(k for ps in PRIMITIVES.values() for k in ps):
+        kinds = tuple(k for k, ps in PRIMITIVES.items() if key in ps)
         field = fields[key]
         if key == "segments":
-            default = ", ".join(f"{meshes._SEGMENTS[k]} ({k})" for k in kinds)
+            default = ", ".join(f"{SEGMENTS[k]} ({k})" for k in kinds)
             out.append((Row(key, field.schema, False, default, True, field.unit, field.doc), kinds))
         else:
-            out.append((Row(key, field.schema, False, _json_value(meshes._DEFAULTS[key]), False,
+            out.append((Row(key, field.schema, False, _json_value(DEFAULTS[key]), False,
                             field.unit, field.doc), kinds))
     return out
 
@@ -162,12 +164,12 @@ def _mesh_rows() -> list[Row]:
 
 
 def _transform_rows() -> list[Row]:
-    rows = _field_rows(scene._TRANSFORM_FIELDS, inspect.signature(scene.transform_matrix))
-    return rows + [Row("matrix", scene._matrix4.schema, False, None, False, "m", _MATRIX_DOC)]
+    rows = _field_rows(TRANSFORM_FIELDS, inspect.signature(transform_matrix))
+    return rows + [Row("matrix", matrix4.schema, False, None, False, "m", _MATRIX_DOC)]
 
 
 def _light_rows(kind: str) -> list[Row]:
-    cls = scene._LIGHT_TYPES[kind]
+    cls = LIGHT_TYPES[kind]
     return [Row("type", {"const": kind}, True, None, False, "", _LIGHT_TYPE_DOC)] + _class_rows(cls)
 
 
@@ -256,8 +258,8 @@ def _defs() -> dict[str, dict]:
     union = [source["primitive"], *(r._replace(default=None) for r, _ in params), source["path"],
              *common]
     branches = []
-    for kind in meshes.PRIMITIVES:
-        own = [r._replace(default=meshes._SEGMENTS[kind], prose=False) if r.key == "segments"
+    for kind in PRIMITIVES:
+        own = [r._replace(default=SEGMENTS[kind], prose=False) if r.key == "segments"
                else r for r, kinds in params if kind in kinds]
         branches.append(_branch("primitive", kind, [source["primitive"], *own, *common]))
     path = _branch("path", "", [source["path"], *common])
@@ -265,14 +267,14 @@ def _defs() -> dict[str, dict]:
     mesh = _object(union, oneOf=[{"required": ["primitive"]}, {"required": ["path"]}],
                    allOf=branches + [path])
 
-    light_rows = {kind: _light_rows(kind) for kind in scene._LIGHT_TYPES}
+    light_rows = {kind: _light_rows(kind) for kind in LIGHT_TYPES}
     union = {}
     for rows in light_rows.values():
         for r in rows:
             if r.key in union and r.key != "type" and r.schema != union[r.key].schema:
                 raise ValueError(f"light key {r.key!r} means different things for different types")
             union.setdefault(r.key, r)
-    union["type"] = union["type"]._replace(schema={"enum": list(scene._LIGHT_TYPES)})
+    union["type"] = union["type"]._replace(schema={"enum": list(LIGHT_TYPES)})
     light = _object([r._replace(default=None, required=r.key == "type") for r in union.values()],
                     allOf=[_branch("type", kind, rows) for kind, rows in light_rows.items()])
 
@@ -433,10 +435,10 @@ def tables() -> dict[str, str]:
         "primitives": _table([r for r, _ in params],
                              {r.key: ", ".join(kinds) for r, kinds in params}),
         "transform": _table(_transform_rows()),
-        **{f"light-{kind}": _table(_light_rows(kind)) for kind in scene._LIGHT_TYPES},
+        **{f"light-{kind}": _table(_light_rows(kind)) for kind in LIGHT_TYPES},
         "settings": _settings_table(),
         "job": _table(_job_rows()),
-        "limits": (f"Scene files are at most {scene._MAX_SCENE_FILE_BYTES // 2**20} MiB; model "
+        "limits": (f"Scene files are at most {MAX_SCENE_FILE_BYTES // 2**20} MiB; model "
                    f"files at most {meshes.MAX_FILE_BYTES // 2**20} MiB and "
                    f"{meshes.MAX_TRIANGLES:,} triangles."),
     }

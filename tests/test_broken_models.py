@@ -11,7 +11,7 @@ import pytest
 import trimesh
 
 import rawk
-from rawk.meshes import _is_closed
+from rawk.geometry import _is_closed
 
 MODELS = Path("/usr/share/assimp/models")
 BROKEN = ["glTF2/BoxWithInfinites-glTF-Binary/*.glb", "glTF2/IndexOutOfRange/*.gltf",

@@ -15,7 +15,7 @@ import pytest
 from rawk.scene import Camera, euler_matrix, transform_matrix
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCES = sorted((ROOT / "rawk").glob("*.py")) + sorted((ROOT / "rawk" / "stages").glob("*.py"))
+SOURCES = sorted((ROOT / "rawk").rglob("*.py"))
 # Import names whose distribution is named otherwise.
 DISTRIBUTION = {"PIL": "pillow", "OpenEXR": "openexr"}
 # Distributions rawk uses through another package rather than by importing them: the

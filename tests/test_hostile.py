@@ -308,7 +308,7 @@ def test_junk_under_an_unknown_key_is_reported_without_a_path_per_element(tmp_pa
 
 
 def test_a_file_of_too_many_values_is_refused_before_it_is_parsed(tmp_path, capsys, monkeypatch):
-    from rawk import scene
+    from rawk.scene import loader as scene
     monkeypatch.setattr(scene, "MAX_JSON_VALUES", 1000)
     monkeypatch.setattr(scene.json, "loads", lambda *a, **k: pytest.fail("parsed"))
     path = write(tmp_path / "s.json", '{"rawk_scene": 1, "junk": [' + ",".join(["0"] * 1002) + "]}")

@@ -72,7 +72,7 @@ def test_render_doc_refuses_a_lost_block():
 
 def test_every_loader_key_is_documented_and_in_the_schema():
     """The loader's key lists (derived from the classes) are what the schema and doc list."""
-    from rawk import scene
+    from rawk.scene import loader as scene
     defs = SCENE_SCHEMA["$defs"]
     doc = scene_format.DOC.read_text()
     objects = {
