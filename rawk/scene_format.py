@@ -1,9 +1,10 @@
 """The reference of scene files and job files, generated from the loader's own metadata.
 
 The tables of ``docs/scene-format.md`` and the JSON Schemas (draft 2020-12) in
-``rawk/schemas/`` are built here from what the loader validates with: the ``Field``
-descriptions of each class's fields, the defaults of its constructor, the primitives'
-parameters (:func:`rawk.primitives.primitive_fields`), the settings metadata
+``rawk/schemas/`` are built here from what the loader validates with, gathered as rows by
+:mod:`rawk.scene_format_rows`: the ``Field`` descriptions of each class's fields, the
+defaults of its constructor, the primitives' parameters
+(:func:`rawk.primitives.primitive_fields`), the settings metadata
 (:func:`rawk.settings.options`) and the job keys of :mod:`rawk.batch`. After changing any
 of those, regenerate both (a test fails until they match)::
 
@@ -17,23 +18,21 @@ triangles have no area in float32) only the loader checks.
 from __future__ import annotations
 
 import copy
-import inspect
 import json
 import re
 import sys
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 from rawk import batch, meshes
-from rawk.primitives import DEFAULTS, PRIMITIVES, SEGMENTS, primitive_fields
-from rawk.scene.camera import POSE_FIELDS, Camera
-from rawk.scene.instance import MeshInstance
+from rawk.primitives import PRIMITIVES, SEGMENTS
 from rawk.scene.lights import LIGHT_TYPES
 from rawk.scene.loader import MAX_SCENE_FILE_BYTES
 from rawk.scene.material import Material
-from rawk.scene.scene import Scene
-from rawk.scene.transforms import TRANSFORM_FIELDS, transform_matrix
-from rawk.scene.values import FLOAT32_MAX, Field, matrix4
+from rawk.scene.values import FLOAT32_MAX
+from rawk.scene_format_rows import (MESH_SOURCE, PATTERN_WORDS, Row, camera_rows, class_rows,
+                                    job_rows, light_rows, mesh_rows, primitive_rows,
+                                    setting_schema, top_rows, transform_rows)
 from rawk.settings import Settings, options
 
 __all__ = ["DOC", "SCHEMA_DIR", "job_schema", "render_doc", "scene_schema", "tables", "write"]
@@ -43,83 +42,12 @@ SCHEMA_DIR = Path(__file__).resolve().parent / "schemas"
 # The reference lives in the repository, not in the installed package.
 DOC = Path(__file__).resolve().parent.parent / "docs" / "scene-format.md"
 
-# Keys of the scene file that no class field stands behind.
-_FILE_ONLY = {
-    "rawk_scene": ({"const": 1}, "The format version: 1."),
-    "materials": ({"type": "object", "additionalProperties": {"$ref": "#/$defs/material"}},
-                  "Materials by name, for meshes to refer to."),
-    "meshes": ({"type": "array", "items": {"$ref": "#/$defs/mesh"}}, "The meshes, each a primitive or a model file."),
-    "lights": ({"type": "array", "items": {"$ref": "#/$defs/light"}}, "The lights."),
-}
-_FILE_ONLY_DEFAULTS = {"materials": {}, "meshes": [], "lights": []}
-_MESH_SOURCE = {
-    "primitive": ({"enum": list(PRIMITIVES)}, "A built-in shape; its parameters are in the next table."),
-    "path": ({"type": "string"}, "A model file (glTF, GLB, OBJ, PLY or STL), relative to the "
-                                 "scene file; its parts keep their own materials and node "
-                                 "transforms."),
-}
-_MATRIX_DOC = ("The whole transform as an affine 4 × 4 matrix, rows of column-vector "
-               "math (the translation is the last column); instead of the other keys.")
-_LIGHT_TYPE_DOC = "The kind of light."
-
 # Section anchors of docs/scene-format.md that the type column links to.
 _ANCHORS = {"camera": "camera", "material": "materials", "mesh": "meshes", "light": "lights",
             "transform": "transform", "settings": "settings", "scene": "scene-files"}
 
 
-class Row(NamedTuple):
-    """One key of one object: what the table shows and the schema holds."""
-    key: str
-    schema: dict
-    required: bool
-    default: Any        # a JSON value, or a str of prose (see ``prose``)
-    prose: bool         # the default is a description, not a value
-    unit: str
-    doc: str
-
-
-# --------------------------------------------------------------------------- rows
-
-
-def _json_value(value: Any) -> Any:
-    if isinstance(value, (tuple, list)):
-        return [_json_value(v) for v in value]
-    return value
-
-
-def _field_rows(fields: dict, signature: inspect.Signature, required_ok: bool = True,
-                exclude: tuple[str, ...] = ()) -> list[Row]:
-    rows = []
-    for key, param in signature.parameters.items():
-        if key in exclude or key not in fields:
-            continue
-        field = fields[key]
-        if not isinstance(field, Field):
-            raise TypeError(f"field {key!r} has no description: declare it as a Field")
-        if field.file is False:
-            continue
-        required = param.default is inspect.Parameter.empty
-        if field.default is not None:
-            default, prose = field.default, True
-        else:
-            default, prose = (None, False) if required else (_json_value(param.default), False)
-        rows.append(Row(key, field.schema, required and required_ok, default, prose, field.unit,
-                        field.doc))
-    return rows
-
-
-def _class_rows(cls: type, **kwargs) -> list[Row]:
-    return _field_rows(cls._fields, inspect.signature(cls.__init__), **kwargs)
-
-
-def _camera_rows() -> list[Row]:
-    """A camera's keys: the Camera fields, then the pose that may place it instead (so no
-    key is required by itself: _camera_object says which sets are)."""
-    rows = _class_rows(Camera, required_ok=False)
-    for key, field in POSE_FIELDS.items():
-        rows.append(Row(key, field.schema, False, field.default, key != "convention", field.unit,
-                        field.doc))
-    return rows
+# --------------------------------------------------------------------------- schemas
 
 
 def _camera_object(rows: list[Row], placed: bool) -> dict:
@@ -132,90 +60,6 @@ def _camera_object(rows: list[Row], placed: bool) -> dict:
     if placed:
         extra["anyOf"] = [{"required": ["position", "target"]}, {"required": ["cam_to_world"]}]
     return _object(rows, **extra)
-
-
-def _top_rows() -> list[Row]:
-    """The scene file's keys: the format version, the Scene's fields, then what it holds."""
-    rows = []
-    for key, (schema, doc) in _FILE_ONLY.items():
-        default = _FILE_ONLY_DEFAULTS.get(key)
-        rows.append(Row(key, schema, default is None, default, False, "", doc))
-    return rows[:1] + _class_rows(Scene) + rows[1:]
-
-
-def _primitive_rows() -> list[tuple[Row, tuple[str, ...]]]:
-    """(row, the primitives that take it) of each primitive parameter."""
-    fields, out = primitive_fields(), []
-    for key in dict.fromkeys(k for ps in PRIMITIVES.values() for k in ps):
-        kinds = tuple(k for k, ps in PRIMITIVES.items() if key in ps)
-        field = fields[key]
-        if key == "segments":
-            default = ", ".join(f"{SEGMENTS[k]} ({k})" for k in kinds)
-            out.append((Row(key, field.schema, False, default, True, field.unit, field.doc), kinds))
-        else:
-            out.append((Row(key, field.schema, False, _json_value(DEFAULTS[key]), False,
-                            field.unit, field.doc), kinds))
-    return out
-
-
-def _mesh_rows() -> list[Row]:
-    source = [Row(k, s, False, None, False, "", d) for k, (s, d) in _MESH_SOURCE.items()]
-    return source + _class_rows(MeshInstance, exclude=("parts",))
-
-
-def _transform_rows() -> list[Row]:
-    rows = _field_rows(TRANSFORM_FIELDS, inspect.signature(transform_matrix))
-    return rows + [Row("matrix", matrix4.schema, False, None, False, "m", _MATRIX_DOC)]
-
-
-def _light_rows(kind: str) -> list[Row]:
-    cls = LIGHT_TYPES[kind]
-    return [Row("type", {"const": kind}, True, None, False, "", _LIGHT_TYPE_DOC)] + _class_rows(cls)
-
-
-def _setting_schema(meta: dict) -> dict:
-    if meta["choices"] is not None:
-        return {"enum": list(meta["choices"])}
-    kind = {int: "integer", float: "number"}[meta["type"]]
-    return {"type": kind, "minimum": meta["lo"], "maximum": meta["hi"]}
-
-
-def _job_rows() -> list[Row]:
-    sizes = inspect.signature(batch.read_jobs).parameters
-    schemas = {
-        "scene": {"anyOf": [{"type": "string"}, {"$ref": "#/$defs/scene"}]},
-        **{key: _output_schema(suffixes) for key, (_, suffixes) in batch.OUTPUTS.items()},
-        "camera": {"$ref": "#/$defs/camera_overrides"},
-        "settings": {"$ref": "#/$defs/settings"},
-        "width": {"type": "integer", "minimum": 1, "maximum": batch.MAX_SIZE},
-        "height": {"type": "integer", "minimum": 1, "maximum": batch.MAX_SIZE},
-    }
-    defaults = {"camera": ({}, False), "settings": ({}, False),
-                **{k: (f"the batch's `--{k}` ({sizes[k].default} unless given)", True)
-                   for k in ("width", "height")}}
-    units = {"width": "pixels", "height": "pixels"}
-    if set(schemas) != set(batch.JOB_KEYS):
-        raise KeyError(f"job keys {sorted(set(batch.JOB_KEYS) ^ set(schemas))} are described "
-                       "in only one of rawk.batch.JOB_KEYS and rawk.scene_format")
-    return [Row(key, schemas[key], key == "scene", *defaults.get(key, (None, False)),
-                units.get(key, ""), doc) for key, doc in batch.JOB_KEYS.items()]
-
-
-# The type column's words for the patterns of output paths.
-_PATTERN_WORDS: dict[str, str] = {}
-
-
-def _output_schema(suffixes: tuple[str, ...]) -> dict:
-    """A relative path inside the output folder (no '..') ending in one of ``suffixes``,
-    matched without regard to case as the loader does."""
-    ends = "|".join("".join(f"[{c.lower()}{c.upper()}]" if c.isalpha() else re.escape(c)
-                            for c in s) for s in suffixes)
-    pattern = rf"^(?!/)(?!(.*/)?\.\.(/|$)).*(^|/)[^/]+(?:{ends})$"
-    _PATTERN_WORDS[pattern] = f"relative path ending in {' or '.join(suffixes)}"
-    return {"type": "string", "pattern": pattern}
-
-
-# --------------------------------------------------------------------------- schemas
 
 
 def _object(rows: list[Row], **extra: Any) -> dict:
@@ -250,10 +94,10 @@ def _plain(text: str) -> str:
 
 
 def _defs() -> dict[str, dict]:
-    params = _primitive_rows()
-    mesh_rows = _mesh_rows()
-    source = {r.key: r for r in mesh_rows if r.key in _MESH_SOURCE}
-    common = [r for r in mesh_rows if r.key not in _MESH_SOURCE]
+    params = primitive_rows()
+    mesh_keys = mesh_rows()
+    source = {r.key: r for r in mesh_keys if r.key in MESH_SOURCE}
+    common = [r for r in mesh_keys if r.key not in MESH_SOURCE]
     # A primitive's parameters with that primitive's defaults, in its branch only.
     union = [source["primitive"], *(r._replace(default=None) for r, _ in params), source["path"],
              *common]
@@ -267,21 +111,21 @@ def _defs() -> dict[str, dict]:
     mesh = _object(union, oneOf=[{"required": ["primitive"]}, {"required": ["path"]}],
                    allOf=branches + [path])
 
-    light_rows = {kind: _light_rows(kind) for kind in LIGHT_TYPES}
+    light_keys = {kind: light_rows(kind) for kind in LIGHT_TYPES}
     union = {}
-    for rows in light_rows.values():
+    for rows in light_keys.values():
         for r in rows:
             if r.key in union and r.key != "type" and r.schema != union[r.key].schema:
                 raise ValueError(f"light key {r.key!r} means different things for different types")
             union.setdefault(r.key, r)
     union["type"] = union["type"]._replace(schema={"enum": list(LIGHT_TYPES)})
     light = _object([r._replace(default=None, required=r.key == "type") for r in union.values()],
-                    allOf=[_branch("type", kind, rows) for kind, rows in light_rows.items()])
+                    allOf=[_branch("type", kind, rows) for kind, rows in light_keys.items()])
 
     settings: dict[str, dict] = {}
     groups: dict[str, dict] = {}
     for key, meta in options():
-        prop = {**_setting_schema(meta), "description": _plain(meta["doc"])}
+        prop = {**setting_schema(meta), "description": _plain(meta["doc"])}
         settings[key] = prop
         if "." in key:
             prefix, rest = key.split(".", 1)
@@ -291,10 +135,10 @@ def _defs() -> dict[str, dict]:
                             "description": f"The {prefix}.* settings as one object."}
 
     return {
-        "camera": _camera_object(_camera_rows(), placed=True),
-        "material": _object(_class_rows(Material)),
+        "camera": _camera_object(camera_rows(), placed=True),
+        "material": _object(class_rows(Material)),
         "mesh": mesh,
-        "transform": _object(_transform_rows(),
+        "transform": _object(transform_rows(),
                              **{"if": {"required": ["matrix"]}, "then": {"maxProperties": 1}}),
         "light": light,
         "settings": {"type": "object", "properties": settings, "additionalProperties": False},
@@ -305,7 +149,7 @@ def scene_schema() -> dict:
     """The JSON Schema of a scene file."""
     return {"$schema": DIALECT, "title": "rawk scene file",
             "description": "A rawk scene (docs/scene-format.md).",
-            **_object(_top_rows()), "$defs": _defs()}
+            **_object(top_rows()), "$defs": _defs()}
 
 
 def job_schema() -> dict:
@@ -313,11 +157,11 @@ def job_schema() -> dict:
     defs = _defs()
     top = scene_schema()
     defs["scene"] = {k: v for k, v in top.items() if k not in ("$schema", "$defs")}
-    defs["camera_overrides"] = _camera_object(_camera_rows(), placed=False)
+    defs["camera_overrides"] = _camera_object(camera_rows(), placed=False)
     outputs = [{"required": [k]} for k in batch.OUTPUTS]
     return {"$schema": DIALECT, "title": "rawk batch job",
             "description": "One line of a rawk batch job file (docs/scene-format.md).",
-            **_object(_job_rows(), anyOf=outputs), "$defs": defs}
+            **_object(job_rows(), anyOf=outputs), "$defs": defs}
 
 
 # --------------------------------------------------------------------------- tables
@@ -358,7 +202,7 @@ def describe(schema: dict, plural: bool = False) -> str:
         return "`true` or `false`"
     if kind == "string":
         if "pattern" in schema:
-            return _PATTERN_WORDS[schema["pattern"]]
+            return PATTERN_WORDS[schema["pattern"]]
         return "strings" if plural else "string"
     if kind == "array":
         if "prefixItems" in schema:
@@ -419,25 +263,25 @@ def _settings_table() -> str:
             default = ", ".join(f"{p}: `{_compact(v)}`" for p, v in presets.items())
         if key == "preset":
             default = f"`{json.dumps(Settings.__dataclass_fields__['preset'].default)}`"
-        out.append("| " + " | ".join(_cell(c) for c in (f"`{key}`", describe(_setting_schema(meta)),
+        out.append("| " + " | ".join(_cell(c) for c in (f"`{key}`", describe(setting_schema(meta)),
                                                         default, meta["doc"])) + " |")
     return "\n".join(out)
 
 
 def tables() -> dict[str, str]:
     """Each generated block of docs/scene-format.md, by name."""
-    params = _primitive_rows()
+    params = primitive_rows()
     return {
-        "top": _table(_top_rows()),
-        "camera": _table(_camera_rows()),
-        "material": _table(_class_rows(Material)),
-        "mesh": _table(_mesh_rows()),
+        "top": _table(top_rows()),
+        "camera": _table(camera_rows()),
+        "material": _table(class_rows(Material)),
+        "mesh": _table(mesh_rows()),
         "primitives": _table([r for r, _ in params],
                              {r.key: ", ".join(kinds) for r, kinds in params}),
-        "transform": _table(_transform_rows()),
-        **{f"light-{kind}": _table(_light_rows(kind)) for kind in LIGHT_TYPES},
+        "transform": _table(transform_rows()),
+        **{f"light-{kind}": _table(light_rows(kind)) for kind in LIGHT_TYPES},
         "settings": _settings_table(),
-        "job": _table(_job_rows()),
+        "job": _table(job_rows()),
         "limits": (f"Scene files are at most {MAX_SCENE_FILE_BYTES // 2**20} MiB; model "
                    f"files at most {meshes.MAX_FILE_BYTES // 2**20} MiB and "
                    f"{meshes.MAX_TRIANGLES:,} triangles."),
