@@ -12,6 +12,7 @@ import numpy as np
 import trimesh
 
 from rawk.errors import SceneError
+from rawk.model import LUMINANCE
 from rawk.meshes import Geometry, Part, load_mesh_file, parts_from_trimesh
 from rawk.paths import check_text
 from rawk.scene.camera import Camera
@@ -268,7 +269,8 @@ class Scene(Versioned):
         distance, light_radius = 2.0 * radius, 4.0 * radius
         falloff = (1.0 - (distance / light_radius) ** 2) ** 2
         for direction, color, strength in _LIGHT_RIG:
-            lum = 0.2126 * color[0] + 0.7152 * color[1] + 0.0722 * color[2]
+            wr, wg, wb = LUMINANCE
+            lum = wr * color[0] + wg * color[1] + wb * color[2]
             scene.add_light(PointLight(position=centre + distance * direction, color=color,
                                        intensity=strength / (falloff * lum),
                                        radius=light_radius))
