@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import time
 from collections import deque
-from dataclasses import dataclass
 from typing import Any
 
 import moderngl
@@ -11,133 +10,14 @@ import numpy as np
 
 from .context import RawGL, create_headless
 from .errors import ContextError, PipelineError, SettingsError
-from .frame import ALL_OUTPUTS, GBUFFER_OUTPUTS, OUTPUTS, Frame, frame_meta, semantic_from_instance
+from .frame import ALL_OUTPUTS, GBUFFER_OUTPUTS, OUTPUTS, Frame, frame_meta, semantic_from_instance  # noqa: F401 (re-exported)
 from .pipeline import Pipeline, View
 from .scene import Camera, Scene, last_stamp
 from .settings import Settings
 from .stages import default_stages
 from .stages.base import FLIP_Y, Stage
-from .stages.slots import gbuffer_defines
-
-
-_NUMPY = {"f1": np.uint8, "f2": np.float16, "f4": np.float32, "i4": np.int32}
-
-
-# Each output: the target it is read from and the channels kept of it.
-_OUTPUTS = {"color": ("color", 3), "hdr": ("hdr", 3), "depth": ("depth", 1),
-            "normal": ("gbuffer.normal", 3), "albedo": ("gbuffer.albedo", 3),
-            "instance": ("gbuffer.instance", 1), "semantic": ("gbuffer.instance", 1)}
-assert tuple(_OUTPUTS) == ALL_OUTPUTS
-
-
-def _wanted(outputs) -> tuple[list[str], list[str]]:
-    """``outputs`` split into Frame array names (in ALL_OUTPUTS order) and slot names
-    (``frame.slots``; checked once the frame has run: which slots exist depends on it)."""
-    if isinstance(outputs, str):
-        outputs = (outputs,)
-    for name in outputs:
-        if not isinstance(name, str) or not name:
-            raise SettingsError(f"outputs: expected names of Frame arrays ({', '.join(ALL_OUTPUTS)}) "
-                                f"or of slots, got {name!r}")
-    extra = sorted(set(outputs) - set(ALL_OUTPUTS))
-    return [name for name in ALL_OUTPUTS if name in outputs], extra
-
-
-def _reads(wanted: list[str]) -> dict[str, int]:
-    """The targets the outputs read, each once, with the channels kept."""
-    return {_OUTPUTS[name][0]: _OUTPUTS[name][1] for name in wanted}
-
-
-@dataclass(frozen=True)
-class _Layout:
-    """How one target reads back: the channels kept, in the target's own element type (GL
-    drops the other channels while it copies: numpy's strided copy of them costs ~5x)."""
-    height: int
-    width: int
-    channels: int
-    gl_dtype: str        # moderngl's: "f1" (normalised bytes), "f2", "f4"
-
-    @classmethod
-    def of(cls, tex: moderngl.Texture, channels: int) -> "_Layout":
-        return cls(tex.height, tex.width, channels, tex.dtype)
-
-    @property
-    def dtype(self) -> type:
-        return _NUMPY[self.gl_dtype]
-
-    @property
-    def nbytes(self) -> int:
-        return self.height * self.width * self.channels * np.dtype(self.dtype).itemsize
-
-    def empty(self) -> np.ndarray:
-        return np.empty((self.height, self.width, self.channels), self.dtype)
-
-    def read(self, fbo: moderngl.Framebuffer, into) -> None:
-        """Queue (into a pixel buffer) or do (into an array) the read of ``fbo``'s first
-        attachment. Rows come top-down: the camera's projection flips y (base.FLIP_Y)."""
-        fbo.read_into(into, (0, 0, self.width, self.height), components=self.channels,
-                      dtype=self.gl_dtype, alignment=1)
-
-    def image(self, raw: np.ndarray) -> np.ndarray:
-        """``raw`` as the frame holds it: float32 where the target is fp16."""
-        return raw.astype(np.float32) if raw.dtype == np.float16 else raw
-
-
-# Targets read back through glsl/include/gbuffer.glsl's decoding where the layout stores
-# codes (gbuffer=compact); the full layout's fp16 values are read as they are.
-_DECODED = ("gbuffer.normal", "gbuffer.albedo")
-
-
-def _source(pipeline: Pipeline, name: str, settings: Settings | None = None) -> moderngl.Texture:
-    """The texture an output reads from: depth through the pass that marks misses inf, the
-    compact G-buffer's normal and albedo through the pass that decodes them (``settings``:
-    the frame's; None reads the full layout's targets)."""
-    if name == "depth":
-        return pipeline.readback_depth()
-    if name in _DECODED and settings is not None and settings.get("gbuffer") != "full":
-        return pipeline.readback_gbuffer(name, gbuffer_defines(settings))
-    return pipeline.textures[name]
-
-
-def _read(pipeline: Pipeline, tex: moderngl.Texture, channels: int) -> np.ndarray:
-    """A target as an H x W x channels array, row 0 at the top."""
-    layout = _Layout.of(tex, channels)
-    out = layout.empty()
-    layout.read(pipeline.framebuffer((tex,), None), out)
-    return layout.image(out)
-
-
-@dataclass(frozen=True)
-class _Context:
-    """What turns a frame's targets into its outputs, fixed when it is drawn."""
-    wanted: tuple[str, ...]
-    view: View
-    meta: dict[str, Any]
-
-
-def _frame(arrays: dict[str, np.ndarray], stats: dict[str, Any], context: _Context) -> Frame:
-    """The Frame of the targets read back (by slot)."""
-    out: dict[str, np.ndarray] = {}
-    for name in context.wanted:
-        raw = arrays[_OUTPUTS[name][0]]
-        if name in ("depth", "instance", "semantic"):
-            raw = raw[:, :, 0]
-        if name == "hdr":
-            raw = raw.astype(np.float32, copy=False)
-        elif name == "normal":
-            # View-space rows to world space (the view's rotation is orthonormal: n_w = R^T n_v),
-            # renormalised after fp16 storage; zeros (nothing hit) stay zero.
-            n = raw.astype(np.float64) @ context.view.view[:3, :3]
-            length = np.linalg.norm(n, axis=2, keepdims=True)
-            raw = np.divide(n, length, out=np.zeros_like(n), where=length > 0).astype(np.float32)
-        elif name == "albedo":
-            raw = raw.astype(np.float32)
-        elif name == "semantic":
-            raw = semantic_from_instance(raw, context.meta)
-        out[name] = raw
-    return Frame(out.get("color"), out.get("hdr"), out.get("depth"), stats,
-                 out.get("normal"), out.get("albedo"), out.get("instance"), out.get("semantic"),
-                 context.meta)
+from .readback import (OUTPUT_SOURCES, FrameContext, Layout, make_frame, output_reads, read, source,
+                       split_outputs)
 
 
 class _Kept:
@@ -209,7 +89,7 @@ class Renderer:
                 self.ctx.release()
             raise
         # submit()/result(): frames whose readback is under way, and pixel buffers to reuse.
-        self._in_flight: deque[tuple[dict[str, Any], list[tuple[str, moderngl.Buffer, _Layout]], _Context]]
+        self._in_flight: deque[tuple[dict[str, Any], list[tuple[str, moderngl.Buffer, Layout]], FrameContext]]
         self._in_flight = deque()
         self._spare: list[moderngl.Buffer] = []
         # Per-frame results kept while their inputs are unchanged (effective_settings, view).
@@ -346,7 +226,7 @@ class Renderer:
     def gpu_bytes(self) -> int:
         return self.pipeline.nbytes
 
-    def _context(self, scene: Scene, camera: Camera | None, wanted: list[str]) -> _Context:
+    def _context(self, scene: Scene, camera: Camera | None, wanted: list[str]) -> FrameContext:
         gbuffer = [name for name in wanted if name in GBUFFER_OUTPUTS]
         if gbuffer and self.effective_settings(scene).pipeline != "prepass":
             raise SettingsError(f"outputs: {', '.join(gbuffer)} are read from the G-buffer, which "
@@ -354,19 +234,19 @@ class Renderer:
         if "instance" in wanted or "semantic" in wanted:
             scene.check_ids()
         view = self.view(scene, camera)
-        return _Context(tuple(wanted), view, frame_meta(scene, view.camera, self.width, self.height))
+        return FrameContext(tuple(wanted), view, frame_meta(scene, view.camera, self.width, self.height))
 
     def render(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> Frame:
         """Render ``scene`` and read the ``outputs`` back to numpy (default colour, HDR
         radiance and depth; any of ALL_OUTPUTS). Only those are drawn and read (the others
         are None: a 1080p HDR image is 25 MB of reads, and the instance target exists only
         for the instance and semantic outputs)."""
-        wanted, extra = _wanted(outputs)
+        wanted, extra = split_outputs(outputs)
         context = self._context(scene, camera, wanted)
-        reads = _reads(wanted)
+        reads = output_reads(wanted)
         stats = self._draw(scene, camera, list(reads) + extra)
         settings = self.effective_settings(scene)
-        arrays = {slot: _read(self.pipeline, _source(self.pipeline, slot, settings), channels)
+        arrays = {slot: read(self.pipeline, source(self.pipeline, slot, settings), channels)
                   for slot, channels in reads.items()}
         unknown = [name for name in extra if name not in self.pipeline.written]
         if unknown:
@@ -377,7 +257,7 @@ class Renderer:
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
         stats["gpu_bytes"] = self.gpu_bytes     # with the readback's own target
-        frame = _frame(arrays, stats, context)
+        frame = make_frame(arrays, stats, context)
         frame.slots = slots
         return frame
 
@@ -387,18 +267,18 @@ class Renderer:
         before taking frame i lets the GPU render i+1 while i is copied and mapped. Frames
         equal :meth:`render`'s; their ``gpu_ms`` are those of the newest frame the GPU has
         finished (as :meth:`draw`'s), since waiting for this frame's would stall."""
-        wanted, extra = _wanted(outputs)
+        wanted, extra = split_outputs(outputs)
         if extra:
             raise SettingsError(f"outputs: submit() reads Frame arrays only ({', '.join(ALL_OUTPUTS)}); "
                                 f"read slots such as {extra[0]!r} with render()")
         context = self._context(scene, camera, wanted)
-        slots = _reads(wanted)
+        slots = output_reads(wanted)
         stats = self._draw(scene, camera, list(slots))
         reads = []
         settings = self.effective_settings(scene)
         for name, channels in slots.items():
-            tex = _source(self.pipeline, name, settings)
-            layout = _Layout.of(tex, channels)
+            tex = source(self.pipeline, name, settings)
+            layout = Layout.of(tex, channels)
             buf = next((b for b in self._spare if b.size == layout.nbytes), None)
             if buf is None:
                 buf = self.ctx.buffer(reserve=layout.nbytes)
@@ -423,11 +303,11 @@ class Renderer:
         # Newest first, and only as many as two frames in flight use: a size change does
         # not leave the old size's buffers behind.
         self._spare[:0] = [buf for _, buf, _ in reads]
-        for buf in self._spare[2 * len(_OUTPUTS):]:
+        for buf in self._spare[2 * len(OUTPUT_SOURCES):]:
             buf.release()
-        del self._spare[2 * len(_OUTPUTS):]
+        del self._spare[2 * len(OUTPUT_SOURCES):]
         stats["gpu_ms"] = dict(self.pipeline.timers.last)
-        return _frame(arrays, stats, context)
+        return make_frame(arrays, stats, context)
 
     def close(self) -> None:
         """Free every GL object (and the context, if this renderer made it)."""

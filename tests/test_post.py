@@ -7,7 +7,7 @@ import pytest
 
 import rawk
 from rawk.meshes import primitive
-from rawk.renderer import _read
+from rawk.readback import read
 from rawk.scene import transform_matrix
 from rawk.stages.bloom import LEVELS
 from rawk.stages.resolve import ResolveStage
@@ -98,7 +98,7 @@ def test_bloom_adds_strength_times_the_bright_energy_far_and_wide(gl_ctx, thresh
     settings = {"bloom.strength": strength, "bloom.threshold": threshold, "aa": "none"}
     with rawk.Renderer(width, 64, settings=rawk.Settings.from_dict(settings), ctx=gl_ctx) as r:
         frame = r.render(hot_spot_scene())
-        post = _read(r.pipeline, r.pipeline.textures["post"], 3).astype(np.float64)
+        post = read(r.pipeline, r.texture("post"), 3).astype(np.float64)
     hdr = frame.hdr.astype(np.float64)
     lum = hdr @ [0.2126, 0.7152, 0.0722]
     bright = hdr * (np.maximum(lum - threshold, 0) / np.maximum(lum, 1e-4))[..., None]

@@ -185,7 +185,7 @@ def test_plain_coloured_and_textured_parts_of_both_kinds_in_one_frame(gl_ctx):
     material ids; every part keeps its own albedo and id whatever order they are drawn in."""
     from rawk.meshes import Geometry
     from rawk.reference import render_reference
-    from rawk.renderer import _read
+    from rawk.readback import read
     corners = np.array([[-0.4, 0, 0.4], [0.4, 0, 0.4], [0.4, 0, -0.4], [-0.4, 0, -0.4]])
     colours = np.array([[1, 0.2, 0.2], [0.2, 1, 0.2], [0.2, 0.2, 1], [1, 1, 1]])
     uv = np.stack([(corners[:, 0] + 0.4) / 0.8, (0.4 - corners[:, 2]) / 0.8], axis=1)
@@ -203,7 +203,7 @@ def test_plain_coloured_and_textured_parts_of_both_kinds_in_one_frame(gl_ctx):
     keys = {"sss.mode": "off", "aa": "none", "bloom.strength": 0.0, "light_buffer": "rgba32f"}
     with rawk.Renderer(96, 64, ctx=gl_ctx, settings=rawk.Settings(**keys)) as r:
         frame = r.render(scene)
-        ids = _read(r.pipeline, r.pipeline.textures["gbuffer.albedo"], 4)[..., 3]
+        ids = read(r.pipeline, r.texture("gbuffer.albedo"), 4)[..., 3]
     exact = render_reference(scene, 96, 64).hdr
     hit = np.isfinite(frame.depth)
     assert hit.sum() > 600

@@ -10,7 +10,7 @@ MAX_LINES = 400
 
 # Modules still over MAX_LINES, being split elsewhere. The list only shrinks (merging those
 # splits empties it): a module under the limit must leave it (the test says so), none joins.
-OVER_MAX_LINES = {"rawk/batch.py", "rawk/renderer.py", "rawk/viewer.py"}
+OVER_MAX_LINES = {"rawk/batch.py", "rawk/viewer.py"}
 
 
 def _modules() -> dict[str, Path]:
