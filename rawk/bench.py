@@ -17,6 +17,7 @@ is only settings those stages never read (traced over a frame of ``balanced``).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 import time
@@ -30,7 +31,7 @@ from .context import create_headless
 from .errors import RawkError, install_hint
 from .renderer import Renderer
 from .scene import Scene
-from .settings import _KEYS, Settings, options
+from .settings import Settings, options
 
 WARMUP = 2      # untimed frames per configuration after its first (programs, maps, caches)
 FRAMES = 25     # timed frames per configuration: on a shared 2-core llvmpipe machine single
@@ -119,10 +120,13 @@ def errors(hdr: np.ndarray, truth: np.ndarray) -> dict[str, float]:
 
 
 # -- what a frame depends on ------------------------------------------------------------
-# group attribute -> {field: dotted key}: how a stage's ``settings.shadow.bits`` is named.
-_FIELDS: dict[str, dict[str, str]] = {}
-for _key, (_group, _name) in _KEYS.items():
-    _FIELDS.setdefault(_group, {})[_name] = _key
+_KEYS = frozenset(key for key, _ in options())   # every dotted key, and "preset"
+# group attribute -> {field: dotted key}: how a stage's ``settings.shadow.bits`` is named (the
+# key under the group's name, or the field's own name for lighting's and display's knobs).
+_GROUPS = {g.name: getattr(Settings(), g.name) for g in dataclasses.fields(Settings)}
+_FIELDS = {name: {f.name: f"{name}.{f.name}" if f"{name}.{f.name}" in _KEYS else f.name
+                  for f in dataclasses.fields(group)}
+           for name, group in _GROUPS.items() if dataclasses.is_dataclass(group)}
 
 
 class _Group:
@@ -153,7 +157,7 @@ class _Recording:
     def __getattr__(self, name: str) -> Any:
         if name in _FIELDS:
             return _Group(getattr(self._settings, name), _FIELDS[name], self._seen)
-        if name in _KEYS or name == "preset":
+        if name in _KEYS:
             self._seen.add(name)
             return self._settings.get(name)
         self._seen.update(k for k, _ in options())
@@ -168,7 +172,7 @@ def _invalidate_shadows(scene: Scene) -> None:
 
 
 def _needed(renderer: Renderer, scene: Scene, settings: Settings) -> tuple[str, ...]:
-    return tuple(st.name for st in renderer.pipeline.stages if st.needed(scene, settings))
+    return tuple(st.name for st in renderer.stages if st.needed(scene, settings))
 
 
 @dataclass(frozen=True)
@@ -187,24 +191,25 @@ class Dependence:
 
 def dependence(renderer: Renderer, scene: Scene) -> Dependence:
     """Trace two frames of ``scene`` (the first allocates and calibrates, the second
-    reuses): which stages run and which settings they read. ``needed`` is asked with the
-    plain settings: which stages run is compared as a whole, so what it reads is not a read."""
+    reuses), drawn with ``Renderer.draw_with`` under settings that record what the stages
+    read: which stages run and which settings they read. ``needed`` is asked with the
+    plain settings (each stage's, for the two frames): which stages run is compared as a
+    whole, so what it reads is not a read."""
     settings = renderer.effective_settings(scene)
     stages = _needed(renderer, scene, settings)
     seen: set[str] = set()
     recording = _Recording(settings, seen)
-    pipeline = renderer.pipeline
     try:
-        for st in pipeline.stages:
+        for st in renderer.stages:
             st.needed = (lambda st: lambda scene, _settings: type(st).needed(st, scene, settings))(st)
         for _ in range(2):
             _invalidate_shadows(scene)
-            pipeline.run(scene, recording, renderer.view(scene))
+            stats = renderer.draw_with(scene, recording)
     finally:
-        for st in pipeline.stages:
-            st.__dict__.pop("needed", None)
+        for st in renderer.stages:
+            vars(st).pop("needed", None)     # the class's method again
     as_run = settings.as_dict()
-    as_run["shadow.path"] = pipeline.stats.get("shadow_path", as_run["shadow.path"])
+    as_run["shadow.path"] = stats.get("shadow_path", as_run["shadow.path"])
     return Dependence(stages, frozenset(seen), as_run)
 
 

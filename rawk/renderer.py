@@ -502,3 +502,51 @@ class Renderer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    # -- for tools that take a frame apart (rawk bench, the benchmark scripts) --------------
+    def draw_with(self, scene: Scene, settings: Any, camera: Camera | None = None,
+                  keep=None) -> dict[str, Any]:
+        """:meth:`draw` (into the renderer's targets; nothing presented) with every stage
+        handed ``settings`` where it would see :meth:`effective_settings`: in ``needed``,
+        in its slot declarations and in ``execute`` (``io.settings``). ``settings`` is used
+        as given, not layered with the scene's, and may be any object that reads like
+        Settings (``get(key)``, the groups, the shorthands): ``rawk bench`` passes one that
+        records the keys the stages read. The renderer's own settings are left as they are.
+        Returns draw's stats but ``settings`` (this frame's are the caller's)."""
+        if keep is not None:
+            keep = [keep] if isinstance(keep, str) else list(keep)
+        t0 = time.perf_counter()
+        stages = self.pipeline.run(scene, settings, self.view(scene, camera), keep=keep)
+        return {**self.pipeline.stats, "stages": stages, "cpu_ms": (time.perf_counter() - t0) * 1e3,
+                "renderer": self.ctx.info["GL_RENDERER"], "lights": self.pipeline.gpu_scene.light_count,
+                "targets": sorted(self.pipeline.textures), "gpu_ms": dict(self.pipeline.timers.last),
+                "gpu_bytes": self.gpu_bytes}
+
+    def finish(self) -> dict[str, float]:
+        """Wait until the GPU has done everything drawn so far, and return the newest frame's
+        GPU milliseconds per stage: that frame's own (:meth:`draw`'s stats and
+        :attr:`gpu_ms`, which never wait, are a few frames old)."""
+        self.ctx.finish()
+        return self.pipeline.timers.collect_now()
+
+    def read(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> Frame:
+        """The ``outputs`` (Frame arrays, any of ALL_OUTPUTS) of the frame :meth:`draw` last
+        drew of ``scene`` from ``camera``, read back as :meth:`render` reads them:
+        ``render`` is ``draw`` then ``read`` in one call, and this splits it (to time the
+        parts). The draw must keep the slots the outputs read: ``keep=None`` keeps every
+        slot, but only a ``keep`` naming ``"gbuffer.instance"`` draws what ``instance`` and
+        ``semantic`` read. Waits for the GPU: the Frame's stats are this frame's ``gpu_ms``
+        and ``gpu_bytes``."""
+        wanted, extra = _wanted(outputs)
+        if extra:
+            raise SettingsError(f"outputs: read() reads Frame arrays only ({', '.join(ALL_OUTPUTS)}); "
+                                f"read slots such as {extra[0]!r} with render() or texture()")
+        context = self._context(scene, camera, wanted)
+        settings = self.effective_settings(scene)
+        reads = _reads(wanted)
+        for slot in reads:
+            self.pipeline.slot(slot)    # a PipelineError if the last frame did not keep it
+        arrays = {slot: _read(self.pipeline, _source(self.pipeline, slot, settings), channels)
+                  for slot, channels in reads.items()}
+        stats = {"gpu_ms": self.pipeline.timers.collect_now(), "gpu_bytes": self.gpu_bytes}
+        return _frame(arrays, stats, context)
