@@ -14,11 +14,9 @@ so frame i shows animation time ``i * FIXED_STEP`` whatever the machine's speed.
 """
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Callable
 
 import glfw
 import moderngl
@@ -29,201 +27,18 @@ from .errors import ContextError, RawkError
 from .outputs import write_all
 from .overlay import Line, Overlay
 from .renderer import Renderer
-from .scene import Camera, Scene
-from .settings import PRESETS, Settings, options
+from .scene import Scene
+from .settings import PRESETS, Settings
 from .shaders import ProgramCache
+# The camera, the settings menu and the key map have modules of their own; their names are
+# rawk.viewer's as well.
+from .viewer_camera import DOLLY, LOOK_DEG_PER_PIXEL, MAX_PITCH, SHIFT_SPEED, CameraRig
+from .viewer_menu import (ACCENT, DIM, KEYMAP, MOUSE_HELP, MOVE_KEYS, NOTE, WHITE, ZERO_BELOW,
+                          Binding, SettingsMenu, help_lines, key_label, lights_text, step_value)
 
 FIXED_STEP = 1.0 / 60.0     # animation seconds per frame of a scripted run
-LOOK_DEG_PER_PIXEL = 0.25   # mouse sensitivity of orbiting and looking
-MAX_PITCH = 89.0            # degrees: the view never points straight up or down (look-at up)
-DOLLY = 0.9                 # one scroll step scales the orbit distance by this
-SHIFT_SPEED = 4.0           # Shift multiplies the fly speed
-ZERO_BELOW = 1.0 / 8.0      # of a setting's smallest positive preset value: stepping a
-                            # decimal below it lands on 0 (a geometric ladder never would)
 
 Animate = Callable[[Scene, float], None]
-
-# Overlay text colours: values, headings, the selected setting, messages.
-WHITE, DIM = (0.92, 0.92, 0.92, 1.0), (0.6, 0.7, 0.8, 1.0)
-ACCENT, NOTE = (1.0, 0.8, 0.3, 1.0), (0.5, 1.0, 0.5, 1.0)
-
-
-# --------------------------------------------------------------------------- settings
-
-
-def step_value(meta: Mapping[str, Any], value: Any, direction: int) -> Any:
-    """The next (``direction`` +1) or previous (-1) value of one setting, from its metadata:
-    the neighbouring choice (wrapping around), or a geometric step of a number (x2 for
-    integers, x sqrt(2) for decimals, kept to 4 significant digits) clamped to [lo, hi].
-    From 0 a step up goes to the smallest positive preset value."""
-    choices = meta["choices"]
-    if choices is not None:
-        return choices[(choices.index(value) + direction) % len(choices)]
-    lo, hi, kind = meta["lo"], meta["hi"], meta["type"]
-    seed = min((v for v in meta["presets"].values() if v > 0), default=1)
-    factor = 2.0 if kind is int else math.sqrt(2.0)
-    if direction > 0:
-        new = value * factor if value > 0 else seed
-    else:
-        new = value / factor
-        if lo == 0 and new < seed * ZERO_BELOW:
-            new = 0
-    if kind is int:
-        new = int(round(new))
-        if new == value:
-            new = value + direction
-    else:
-        new = float(f"{new:.4g}")
-    return min(max(new, lo), hi)
-
-
-def _show(value: Any) -> str:
-    return f"{value:g}" if isinstance(value, float) else str(value)
-
-
-class SettingsMenu:
-    """Every setting of ``options()`` in one list, one of them selected."""
-
-    def __init__(self) -> None:
-        self.items = list(options())
-        self.selected = 0
-
-    @property
-    def key(self) -> str:
-        return self.items[self.selected][0]
-
-    def move(self, direction: int) -> None:
-        self.selected = (self.selected + direction) % len(self.items)
-
-    def step(self, settings: Settings, effective: Settings, direction: int) -> Settings:
-        """``settings`` with the selected key stepped from its ``effective`` value."""
-        key, meta = self.items[self.selected]
-        return settings.replace({key: step_value(meta, effective.get(key), direction)})
-
-    def reset(self, settings: Settings) -> Settings:
-        """``settings`` without the selected key: it takes its preset's (or scene's) value."""
-        return Settings(**{k: v for k, v in settings.explicit.items() if k != self.key})
-
-    def lines(self, effective: Settings, explicit: Mapping[str, Any]) -> list[Line]:
-        """One overlay line per setting: marker, key, effective value, "*" if set explicitly."""
-        return [(f"{'>' if i == self.selected else ' '}\t{key}\t{_show(effective.get(key))}"
-                 f"{' *' if key in explicit else ''}", ACCENT if i == self.selected else WHITE)
-                for i, (key, _) in enumerate(self.items)]
-
-
-# --------------------------------------------------------------------------- camera
-
-
-def _turn(v: np.ndarray, yaw: float, pitch: float) -> np.ndarray:
-    """``v`` turned ``yaw`` degrees about world y and ``pitch`` degrees up, its elevation
-    kept within MAX_PITCH."""
-    r = float(np.linalg.norm(v))
-    az = math.atan2(v[0], v[2]) + math.radians(yaw)
-    el = math.asin(max(-1.0, min(1.0, v[1] / r))) + math.radians(pitch)
-    el = max(-math.radians(MAX_PITCH), min(math.radians(MAX_PITCH), el))
-    return r * np.array([math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)])
-
-
-class CameraRig:
-    """An orbit camera (around ``target``) or a fly camera (from ``position``), kept as the
-    look-at pair of a :class:`Camera`; lens and clip planes stay the home camera's."""
-
-    def __init__(self, home: Camera, speed: float) -> None:
-        self.home, self.speed = home, speed   # speed: metres per second of the fly camera
-        self.fly = False
-        self.reset()
-
-    def reset(self) -> None:
-        self.position = np.array(self.home.position)
-        self.target = np.array(self.home.target)
-
-    def camera(self) -> Camera:
-        h = self.home
-        return Camera(self.position, self.target, up=h.up, fov_y=h.fov_y, near=h.near, far=h.far,
-                      projection=h.projection, K=h.K, view_height=h.view_height)
-
-    def drag(self, dx: float, dy: float) -> None:
-        """Left drag: orbit around the target, or look around in fly mode."""
-        if self.fly:
-            self.look(dx, dy)
-        else:
-            k = LOOK_DEG_PER_PIXEL
-            self.position = self.target + _turn(self.position - self.target, -dx * k, dy * k)
-
-    def look(self, dx: float, dy: float) -> None:
-        """Turn the view about the eye (the target moves)."""
-        k = LOOK_DEG_PER_PIXEL
-        self.target = self.position + _turn(self.target - self.position, -dx * k, -dy * k)
-
-    def move(self, forward: float, right: float, up: float, seconds: float) -> None:
-        """Fly (or, in orbit mode, carry the target along): along the view, to its right, and
-        along world up."""
-        f = self.target - self.position
-        f /= np.linalg.norm(f)
-        r = np.cross(f, self.home.up)
-        r /= np.linalg.norm(r)
-        delta = (forward * f + right * r + up * np.array([0.0, 1.0, 0.0])) * self.speed * seconds
-        self.position = self.position + delta
-        self.target = self.target + delta
-
-    def zoom(self, steps: float) -> None:
-        """Scroll: dolly towards the target (never reaching it), or fly forward."""
-        if self.fly:
-            self.move(steps, 0.0, 0.0, 0.25)
-        else:
-            self.position = self.target + (self.position - self.target) * DOLLY ** steps
-
-
-# --------------------------------------------------------------------------- keys
-
-
-@dataclass(frozen=True)
-class Binding:
-    keys: tuple[str, ...]   # GLFW key names without "KEY_"
-    action: str             # the Viewer method it calls
-    help: str
-    repeat: bool = False    # also on key repeat (held key)
-
-
-KEYMAP: tuple[Binding, ...] = (
-    Binding(("UP",), "select_previous", "select the setting above", True),
-    Binding(("DOWN",), "select_next", "select the setting below", True),
-    Binding(("RIGHT", "RIGHT_BRACKET"), "step_up", "next choice, or the number x2 (x1.41)", True),
-    Binding(("LEFT", "LEFT_BRACKET"), "step_down", "previous choice, or the number /2 (/1.41)",
-            True),
-    Binding(("BACKSPACE",), "reset_setting", "the selected setting back to its preset value"),
-    Binding(("P",), "next_preset", "next preset: " + " > ".join(PRESETS)),
-    Binding(("C",), "toggle_fly", "orbit / fly camera"),
-    Binding(("HOME",), "reset_camera", "camera back to the start"),
-    Binding(("SPACE",), "toggle_pause", "pause / run the animation"),
-    Binding(("O",), "toggle_overlay", "hide / show this overlay"),
-    Binding(("H", "F1"), "toggle_help", "this help / the settings list"),
-    Binding(("K", "F12"), "screenshot", "screenshot of the window (PNG)"),
-    Binding(("ESCAPE",), "quit", "close the window"),
-)
-# Held keys: (forward, right, up) directions of the camera's motion.
-MOVE_KEYS = {"W": (1, 0, 0), "S": (-1, 0, 0), "D": (0, 1, 0), "A": (0, -1, 0),
-             "E": (0, 0, 1), "Q": (0, 0, -1)}
-MOUSE_HELP = (("left drag", "orbit around the target (fly: look around)"),
-              ("right drag", "look around"),
-              ("scroll", "dolly to the target (fly: move forward)"),
-              ("W A S D Q E", f"move (E/Q: up/down); Shift x{SHIFT_SPEED:g}"))
-
-
-_LABELS = {"LEFT_BRACKET": "[", "RIGHT_BRACKET": "]", "ESCAPE": "Esc"}
-
-
-def key_label(name: str) -> str:
-    """How the help shows a GLFW key name: "W", "F12", "Up", "Backspace", "[", "Esc"."""
-    if name in _LABELS:
-        return _LABELS[name]
-    return name if len(name) == 1 or (name[0] == "F" and name[1:].isdigit()) else name.title()
-
-
-def help_lines() -> list[Line]:
-    """The help panel, generated from KEYMAP and MOUSE_HELP."""
-    rows = [(" / ".join(key_label(k) for k in b.keys), b.help) for b in KEYMAP] + list(MOUSE_HELP)
-    return [("keys", DIM)] + [(f"  {k}\t{h}", WHITE) for k, h in rows]
 
 
 # --------------------------------------------------------------------------- window
@@ -258,13 +73,6 @@ def open_window(width: int, height: int, title: str):
     return window
 
 
-def lights_text(scene: Scene) -> str:
-    """The overlay's light count: every light of the scene. (The frame stats' ``lights``
-    counts only those the light buffer packs, without the shadowed ones.)"""
-    n, shadowed = len(scene.lights), sum(1 for l in scene.lights if l.shadows)
-    return f"{n} light{'' if n == 1 else 's'}" + (f", {shadowed} shadowed" if shadowed else "")
-
-
 def _free_name(pattern: str = "rawk-{:04d}.png") -> Path:
     n = 1
     while Path(pattern.format(n)).exists():
@@ -287,8 +95,6 @@ class Viewer:
             fw, fh = glfw.get_framebuffer_size(self.window)
             self.renderer = Renderer(fw, fh, settings=settings, ctx=self.ctx, gl=gl)
             self.programs = ProgramCache(self.ctx)
-            self.present = self.programs.get("fullscreen.vert", "overlay/present.frag")
-            self.present_vao = self.ctx.vertex_array(self.present, [])
             self.overlay = Overlay(self.ctx, self.programs)
         except BaseException:
             self.close()
@@ -353,10 +159,6 @@ class Viewer:
         screen.viewport = (0, 0, w, h)
         screen.use()
         self.stats = self._draw()
-        self.ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST | moderngl.CULL_FACE)
-        self.renderer.pipeline.textures["color"].use(0)
-        self.present["s_color"].value = 0
-        self.present_vao.render(moderngl.TRIANGLES, vertices=3)
         if self.show_overlay:
             ww = glfw.get_window_size(self.window)[0]
             self.overlay.draw(self._status_lines(), self._menu_lines(), (w, h),
@@ -367,15 +169,17 @@ class Viewer:
         glfw.swap_buffers(self.window)
 
     def _draw(self) -> dict[str, Any]:
-        """Render the scene; settings that fail to render are taken back (and shown)."""
+        """Render the scene into the window (its ``color`` copied pixel for pixel); settings
+        that fail to render are taken back (and shown)."""
+        screen = self.ctx.screen
         try:
-            stats = self.renderer.draw(self.scene, self.rig.camera())
+            stats = self.renderer.draw(self.scene, self.rig.camera(), target=screen)
         except RawkError as e:
             if self.renderer.settings is self.good_settings:
                 raise
             self.renderer.settings = self.good_settings
             self.say(f"not applied: {str(e).splitlines()[0]}")
-            stats = self.renderer.draw(self.scene, self.rig.camera())
+            stats = self.renderer.draw(self.scene, self.rig.camera(), target=screen)
         self.good_settings = self.renderer.settings
         return stats
 
@@ -483,7 +287,7 @@ class Viewer:
     # -- teardown -------------------------------------------------------------------------
     def close(self) -> None:
         """Free the GL objects (also of a viewer whose start failed part-way), then the window."""
-        for name in ("overlay", "present_vao", "programs"):
+        for name in ("overlay", "programs"):
             if hasattr(self, name):
                 getattr(self, name).release()
         if hasattr(self, "renderer"):
