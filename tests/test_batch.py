@@ -219,8 +219,10 @@ def test_in_memory_jobs_return_frames(reference, monkeypatch):
     jobs = [{k: v for k, v in job.items() if k not in ("out", "hdr", "depth")}
             for job in orbit_jobs()[:4]]
     loads = []
-    load = rawk.batch._load_scene
-    monkeypatch.setattr(rawk.batch, "_load_scene", lambda *a: loads.append(a) or load(*a))
+    load = rawk.batch_jobs.load_scene
+    counted = lambda *a: loads.append(a) or load(*a)
+    monkeypatch.setattr(rawk.batch_jobs, "load_scene", counted)   # reading the jobs
+    monkeypatch.setattr(rawk.batch, "load_scene", counted)        # the worker's Session
     results = list(render_many(jobs, None, width=W, height=H))
     assert len(loads) == 2   # once to validate, once by the worker: not per frame
     for i, r in enumerate(results):
