@@ -52,7 +52,7 @@ def settings(bounds: str) -> rawk.Settings:
 def stage_wall_ms(r: rawk.Renderer, scene: rawk.Scene, frames: int) -> float:
     """Median wall time of the lighting stage alone: the GPU drained before it starts and
     waited for after it ends."""
-    stage = next(s for s in r.pipeline.stages if s.name == "lighting")
+    stage = r.stage("lighting")
     walls: list[float] = []
     plain = stage.execute
 

@@ -1,7 +1,9 @@
 """Where the wall time of one ``Renderer.render`` goes, on the peer benchmark's scene (4
-same lights): Python's ``draw`` (GL calls issued, GPU not waited for), the wait for the GPU
-(``finish``), each read into numpy, and the numpy work of building the Frame; then the
-Python functions ``draw`` spends its time in (cProfile, by own time).
+same lights): Python's ``draw`` (GL calls issued, GPU not waited for; keeping the slots the
+outputs read, as ``render`` does), the wait for the GPU (``finish``), and each output read
+back into its Frame array (``Renderer.read``, one output at a time: ``render`` is ``draw``
+then ``read``); then the Python functions ``draw`` spends its time in (cProfile, by own
+time).
 
     python benchmarks/frame_profile.py [--sizes 640x480 1920x1080] [--lights 4]
                                        [--frames 30] [--outputs color,depth] [--top 15]
@@ -24,11 +26,15 @@ import time
 import rawk
 import peer
 import timing
-from rawk.renderer import _frame, _read, _source, _wanted
+
+# The slot each output is read from (the well-known slots of rawk.stages.slots): what the
+# draw keeps, as render's does.
+SLOTS = {"color": "color", "hdr": "hdr", "depth": "depth", "normal": "gbuffer.normal",
+         "albedo": "gbuffer.albedo", "instance": "gbuffer.instance", "semantic": "gbuffer.instance"}
 
 
 def parts(r: rawk.Renderer, scene: rawk.Scene, outputs, frames: int, warmup: int = 3) -> dict:
-    wanted = _wanted(outputs)
+    keep = sorted({SLOTS[name] for name in outputs})
     rows: dict[str, list[float]] = {}
     warming = peer.WarmUp(warmup, 1.0)      # GPU clocks come up under load
     while warming():
@@ -41,17 +47,13 @@ def parts(r: rawk.Renderer, scene: rawk.Scene, outputs, frames: int, warmup: int
 
     for i in range(warmup + frames):
         t0 = time.perf_counter()
-        stats = r.draw(scene)
+        r.draw(scene, keep=keep)
         t = note("draw", t0)
         r.ctx.finish()
         t = note("finish", t)
-        arrays = {}
-        for name, channels in wanted:
-            arrays[name] = _read(r.pipeline, _source(r.pipeline, name), channels)
+        for name in outputs:
+            r.read(scene, outputs=(name,))
             t = note(f"read {name}", t)
-        stats["gpu_ms"] = r.pipeline.timers.collect_now()
-        _frame(arrays, stats)
-        note("frame (numpy)", t)
         if i < warmup:
             rows.clear()
     out = {k: round(statistics.median(v), 3) for k, v in rows.items()}
@@ -84,13 +86,14 @@ def main(argv=None) -> int:
     for size in args.sizes:
         with rawk.Renderer(*size, settings=peer.rawk_settings(args, "same")) as r:
             row = parts(r, scene, outputs, args.frames)
+            keep = sorted({SLOTS[name] for name in outputs})
             print(json.dumps({"size": list(size), "lights": args.lights, "outputs": list(outputs),
                               "renderer": r.ctx.info["GL_RENDERER"], "commit": timing.commit(), **row}))
             if size == args.sizes[0]:
                 prof = cProfile.Profile()
                 prof.enable()
                 for _ in range(args.frames):
-                    r.draw(scene)
+                    r.draw(scene, keep=keep)
                 prof.disable()
                 r.ctx.finish()
                 text = io.StringIO()

@@ -26,9 +26,7 @@ def measure(r: rawk.Renderer, scene: rawk.Scene, frames: int) -> dict:
 
 def run(args, scene, settings: dict, mask: str = "stencil") -> dict:
     with rawk.Renderer(args.width, args.height, gpu=args.gpu, settings=rawk.Settings(**settings)) as r:
-        for stage in r.pipeline.stages:
-            if stage.name == "skin":
-                stage.mask = mask
+        r.stage("skin").mask = mask
         result = measure(r, scene, args.frames)
         return {**settings, "mask": mask, "size": [args.width, args.height], **result,
                 "renderer": r.ctx.info["GL_RENDERER"]}

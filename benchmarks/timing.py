@@ -28,7 +28,8 @@ class Timed:
 
 
 def frames(r: rawk.Renderer, scene: rawk.Scene, n: int, warmup: int = 3) -> Timed:
-    """Draw ``scene`` ``warmup + n`` times, finishing each frame so its timers are read."""
+    """Draw ``scene`` ``warmup + n`` times, finishing each frame so its timers are read
+    (``Renderer.finish``)."""
     gpu: dict[str, list[float]] = {}
     totals, draw, wall, stats = [], [], [], []
     for i in range(warmup + n):
@@ -40,7 +41,7 @@ def frames(r: rawk.Renderer, scene: rawk.Scene, n: int, warmup: int = 3) -> Time
             draw.append((t1 - t0) * 1e3)
             wall.append((time.perf_counter() - t0) * 1e3)
             stats.append(s)
-            times = r.pipeline.timers.collect_now()
+            times = r.finish()        # the GPU is done: this frame's own times
             totals.append(sum(times.values()))
             for k, v in times.items():
                 gpu.setdefault(k, []).append(v)
