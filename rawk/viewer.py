@@ -32,8 +32,8 @@ from .settings import PRESETS, Settings
 from .shaders import ProgramCache
 # The camera, the settings menu and the key map have modules of their own; their names are
 # rawk.viewer's as well.
-from .viewer_camera import DOLLY, LOOK_DEG_PER_PIXEL, MAX_PITCH, SHIFT_SPEED, CameraRig
-from .viewer_menu import (ACCENT, DIM, KEYMAP, MOUSE_HELP, MOVE_KEYS, NOTE, WHITE, ZERO_BELOW,
+from .viewer_camera import DOLLY, LOOK_DEG_PER_PIXEL, MAX_PITCH, SHIFT_SPEED, CameraRig  # noqa: F401
+from .viewer_menu import (ACCENT, DIM, KEYMAP, MOUSE_HELP, MOVE_KEYS, NOTE, WHITE, ZERO_BELOW,  # noqa: F401
                           Binding, SettingsMenu, help_lines, key_label, lights_text, step_value)
 
 FIXED_STEP = 1.0 / 60.0     # animation seconds per frame of a scripted run

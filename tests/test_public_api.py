@@ -117,3 +117,68 @@ def test_allowances_are_still_needed():
 def test_tool_modules_stay_small(path):
     lines = len(path.read_text(encoding="utf-8").splitlines())
     assert lines <= MAX_LINES, f"{path.relative_to(ROOT)}: {lines} lines; split it by job"
+
+
+# -- the Renderer methods the tools use instead ---------------------------------------------
+
+def test_render_is_draw_then_read(gl_ctx):
+    """``Renderer.read`` reads what ``render`` would have, from the frame ``draw`` drew."""
+    import numpy as np
+
+    import rawk
+    from rawk.demo import demo_scene
+    from rawk.errors import PipelineError
+    scene = demo_scene()
+    outputs = ("color", "hdr", "depth", "normal", "albedo")
+    with rawk.Renderer(48, 32, ctx=gl_ctx, strict_gl=True) as r:
+        whole = r.render(scene, outputs=outputs)
+        r.draw(scene)
+        split = r.read(scene, outputs=outputs)
+        for name in outputs:
+            assert np.array_equal(getattr(whole, name), getattr(split, name)), name
+        assert split.meta == whole.meta and set(split.stats["gpu_ms"]) == set(whole.stats["gpu_ms"])
+        assert set(r.finish()) == set(whole.stats["gpu_ms"])      # the GPU is done: that frame's
+        with pytest.raises(PipelineError, match="gbuffer.instance"):
+            r.read(scene, outputs=("instance",))                  # not drawn without keep naming it
+        r.draw(scene, keep=["gbuffer.instance"])
+        instance = r.read(scene, outputs=("instance",)).instance
+        assert np.array_equal(instance, r.render(scene, outputs=("instance",)).instance)
+        with pytest.raises(rawk.SettingsError, match="Frame arrays only"):
+            r.read(scene, outputs=("light",))
+
+
+def test_draw_with_hands_the_stages_the_settings_given(gl_ctx):
+    import numpy as np
+
+    import rawk
+    from rawk.demo import demo_scene
+    scene = demo_scene()
+    asked: list[str] = []
+
+    class Asking:
+        """Settings that note each key a stage asks for."""
+        def __init__(self, settings):
+            self.settings = settings
+
+        def get(self, key):
+            asked.append(key)
+            return self.settings.get(key)
+
+        def __getattr__(self, name):
+            asked.append(name)
+            return getattr(self.settings, name)
+
+    with rawk.Renderer(48, 32, settings=rawk.Settings(preset="fast"), ctx=gl_ctx) as r:
+        plain = r.render(scene, outputs=("color",)).color
+        stats = r.draw_with(scene, Asking(r.effective_settings(scene)))
+        assert stats["stages"] == r.plan(scene) and "settings" not in stats
+        assert {"pipeline", "aa"} <= set(asked)
+        assert r.settings == rawk.Settings(preset="fast")         # the renderer's are unchanged
+        assert np.array_equal(r.read(scene, outputs=("color",)).color, plain)
+        # Other settings than the renderer's: the stages run with them, as given (not layered
+        # with the scene's).
+        other = rawk.Settings(preset="fast", aa="none").layered(scene.settings)
+        assert "aa" not in r.draw_with(scene, other)["stages"]
+        with rawk.Renderer(48, 32, settings=other, ctx=gl_ctx) as fresh:
+            assert np.array_equal(r.read(scene, outputs=("color",)).color,
+                                  fresh.render(scene, outputs=("color",)).color)
