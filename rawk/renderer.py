@@ -238,21 +238,28 @@ class Renderer:
 
     def render(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> Frame:
         """Render ``scene`` and read the ``outputs`` back to numpy (default colour, HDR
-        radiance and depth; any of ALL_OUTPUTS). Only those are drawn and read (the others
-        are None: a 1080p HDR image is 25 MB of reads, and the instance target exists only
-        for the instance and semantic outputs)."""
+        radiance and depth; any of ALL_OUTPUTS, or slot names for ``frame.slots``). Only
+        those are drawn and read (the others are None: a 1080p HDR image is 25 MB of
+        reads, and the instance target exists only for the instance and semantic outputs)."""
         wanted, extra = split_outputs(outputs)
         context = self._context(scene, camera, wanted)
-        reads = output_reads(wanted)
-        stats = self._draw(scene, camera, list(reads) + extra)
+        stats = self._draw(scene, camera, list(output_reads(wanted)) + extra)
+        return self._collect(scene, wanted, extra, stats, context)
+
+    def _collect(self, scene: Scene, wanted: list[str], extra: list[str], stats: dict,
+                 context: FrameContext) -> Frame:
+        """The last frame's outputs and slots read back, with its stats completed."""
         settings = self.effective_settings(scene)
-        arrays = {slot: read(self.pipeline, source(self.pipeline, slot, settings), channels)
-                  for slot, channels in reads.items()}
+        reads = output_reads(wanted)
+        for slot in reads:
+            self.pipeline.slot(slot)    # a PipelineError if the last frame did not keep it
         unknown = [name for name in extra if name not in self.pipeline.written]
         if unknown:
             raise SettingsError(f"outputs: unknown {', '.join(map(repr, unknown))}; expected some of "
                                 f"{', '.join(ALL_OUTPUTS)} or a slot this frame wrote "
                                 f"({', '.join(sorted(self.pipeline.written))})")
+        arrays = {slot: read(self.pipeline, source(self.pipeline, slot, settings), channels)
+                  for slot, channels in reads.items()}
         slots = {name: self.pipeline.read_slot(name) for name in extra}
         # The readback waited for the GPU, so this frame's timer results are ready now.
         stats["gpu_ms"] = self.pipeline.timers.collect_now()
@@ -326,3 +333,39 @@ class Renderer:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+    # -- for tools that take a frame apart (rawk bench, the benchmark scripts) --------------
+    def draw_with(self, scene: Scene, settings: Any, camera: Camera | None = None,
+                  keep=None) -> dict[str, Any]:
+        """:meth:`draw` (into the renderer's targets; nothing presented) with every stage
+        handed ``settings`` where it would see :meth:`effective_settings`: in ``needed``,
+        in its slot declarations and in ``execute`` (``io.settings``). ``settings`` is used
+        as given, not layered with the scene's, and may be any object that reads like
+        Settings (``get(key)``, the groups, the shorthands): ``rawk bench`` passes one that
+        records the keys the stages read. The renderer's own settings are left as they are.
+        Returns draw's stats but ``settings`` (this frame's are the caller's)."""
+        if keep is not None:
+            keep = [keep] if isinstance(keep, str) else list(keep)
+        t0 = time.perf_counter()
+        stages = self.pipeline.run(scene, settings, self.view(scene, camera), keep=keep)
+        return {**self.pipeline.stats, "stages": stages, "cpu_ms": (time.perf_counter() - t0) * 1e3,
+                "renderer": self.ctx.info["GL_RENDERER"], "lights": self.pipeline.gpu_scene.light_count,
+                "targets": sorted(self.pipeline.textures), "gpu_ms": dict(self.pipeline.timers.last),
+                "gpu_bytes": self.gpu_bytes}
+
+    def finish(self) -> dict[str, float]:
+        """Wait until the GPU has done everything drawn so far, and return the newest frame's
+        GPU milliseconds per stage: that frame's own (:meth:`draw`'s stats and
+        :attr:`gpu_ms`, which never wait, are a few frames old)."""
+        self.ctx.finish()
+        return self.pipeline.timers.collect_now()
+
+    def read(self, scene: Scene, camera: Camera | None = None, outputs=OUTPUTS) -> Frame:
+        """The ``outputs`` of the frame :meth:`draw` last drew of ``scene`` from ``camera``,
+        read back as :meth:`render` reads them: ``render`` is ``draw`` then ``read`` in one
+        call, and this splits it (to time the parts). The draw must keep the slots the
+        outputs read: ``keep=None`` keeps every slot, but only a ``keep`` naming
+        ``"gbuffer.instance"`` draws what ``instance`` and ``semantic`` read. Waits for the
+        GPU: the Frame's stats are this frame's ``gpu_ms`` and ``gpu_bytes``."""
+        wanted, extra = split_outputs(outputs)
+        return self._collect(scene, wanted, extra, {}, self._context(scene, camera, wanted))

@@ -8,10 +8,6 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = ROOT / "rawk"
 MAX_LINES = 400
 
-# Modules still over MAX_LINES, being split elsewhere. The list only shrinks (merging those
-# splits empties it): a module under the limit must leave it (the test says so), none joins.
-OVER_MAX_LINES = {"rawk/batch.py", "rawk/viewer.py"}
-
 
 def _modules() -> dict[str, Path]:
     """Every module of the rawk package by its dotted name (a package by its __init__)."""
@@ -145,7 +141,4 @@ def test_no_module_over_400_lines():
     sizes = {path.relative_to(ROOT).as_posix(): len(path.read_text(encoding="utf-8").splitlines())
              for path in _modules().values()}
     over = {name: n for name, n in sizes.items() if n > MAX_LINES}
-    new = {name: n for name, n in over.items() if name not in OVER_MAX_LINES}
-    assert not new, f"modules over {MAX_LINES} lines (split them by concern): {new}"
-    done = sorted(OVER_MAX_LINES - set(over))
-    assert not done, f"now at most {MAX_LINES} lines, take them off OVER_MAX_LINES: {done}"
+    assert not over, f"modules over {MAX_LINES} lines (split them by concern): {over}"

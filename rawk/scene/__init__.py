@@ -14,7 +14,7 @@ then ``instance``, ``scene`` and ``loader`` (scene files), which build on the me
 from rawk.scene.camera import CAMERA_KEYS, POSE_FIELDS, Camera, camera_from_spec
 from rawk.scene.instance import MeshInstance
 from rawk.scene.lights import EllipsoidLight, Light, PointLight
-from rawk.scene.loader import MAX_JSON_VALUES
+from rawk.scene.loader import MAX_JSON_VALUES, parse_json
 from rawk.scene.material import Material
 from rawk.scene.scene import Scene
 from rawk.scene.transforms import euler_matrix, transform_matrix
