@@ -10,8 +10,9 @@ visibility by a ray cast from the surface to each shadowed light's centre. The r
   front, over the opaque surface (up to ``MAX_LAYERS`` layers a pixel), like the GPU's
   ``transparency=sorted`` would if it sorted per pixel; as on the GPU they receive shadows
   but cast none, and write no depth.
-* Skin (``kind == "skin"``): only its diffuse term scatters, convolved with d'Eon's
-  six-Gaussian profile over the skin pixels, weighted by world distance, out to 3 sigma of
+* Skin (``kind == "skin"``) and every other screen-space kind of rawk/materials.py
+  (marble): only its diffuse term scatters, convolved with its own profile (skin: d'Eon's
+  six Gaussians) over its own pixels, weighted by world distance, out to 3 sigma of
   the widest Gaussian (in a window capped at reference_screen._MAX_SCATTER_PX pixels
   either way); ambient and specular do not scatter. With ``sss.mode=off`` the GPU's
   difference from it is what scattering contributes.
@@ -40,7 +41,7 @@ from .frame import Frame, frame_meta, semantic_from_instance
 from .reference_lighting import Surface, Triangles, shade
 from .reference_rays import BoxCaster, Caster, NoCaster, TrimeshCaster
 # DEON_*: re-exported (as numpy arrays, as before; rawk.model holds them).
-from .reference_screen import DEON_VARIANCES, DEON_WEIGHTS, display, scatter_skin  # noqa: F401
+from .reference_screen import DEON_VARIANCES, DEON_WEIGHTS, display, scatter_kinds, scatter_skin  # noqa: F401
 from .scene import Camera, Scene
 from .settings import Settings
 
@@ -157,10 +158,9 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
         hdr[hit], diffuse = shade(scene, surface, tiles[hit], caster, SHADOW_OFFSET * scale)
         depth[hit] = t[hit]
         normal[hit], albedo[hit], instance[hit] = surface.normals, surface.albedo, tris.instance[k[hit]]
-        skin = np.array([m.kind == "skin" for m in tris.materials])[tris.material[k[hit]]]
-        if skin.any():
-            scatter_skin(hdr, diffuse, surface.points, hit, skin, depth, camera, width, height,
-                         settings.sss.width)
+        kinds = np.array([m.kind for m in tris.materials])[tris.material[k[hit]]]
+        scatter_kinds(hdr, diffuse, surface.points, hit, kinds, depth, camera, width, height,
+                      settings.sss.width)
     if glass is not None:
         _composite_blended(scene, glass, caster or NoCaster(), origins, dirs, np.minimum(depth, camera.far),
                            camera.near, tiles, hdr, SHADOW_OFFSET * scale)

@@ -1,11 +1,13 @@
-"""The screen-space part of rawk.reference: skin's scattering of its diffuse light over the
-skin pixels, and the display transform (exposure, tone map, sRGB) that makes ``frame.color``.
+"""The screen-space part of rawk.reference: each screen-space kind's scattering of its
+diffuse light over its own pixels (rawk/materials.py: skin, marble), and the display
+transform (exposure, tone map, sRGB) that makes ``frame.color``.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from . import model
+from .materials import SCREEN_SPACE_KINDS, ScreenSpaceKind
 from .model import (ACES, PROFILE_RADIUS_MM, SRGB_ENCODE_KNEE, SRGB_GAMMA, SRGB_OFFSET,
                     SRGB_SCALE, SRGB_SLOPE, TONEMAPS)
 from .scene import Camera
@@ -14,27 +16,30 @@ from .settings import Settings
 
 # d'Eon & Luebke's skin profile (rawk/model.py): six Gaussians, variances in mm^2 and
 # per-channel weights. `sss.width` is the world length that 3 sigma of the widest one
-# (PROFILE_RADIUS_MM, 8.17 mm in real skin) maps to, as on the GPU.
+# (PROFILE_RADIUS_MM, 8.17 mm in real skin) maps to, as on the GPU; every kind's profile is
+# scaled by the same sss.width / PROFILE_RADIUS_MM world units per mm.
 DEON_VARIANCES = np.array(model.DEON_VARIANCES)
 DEON_WEIGHTS = np.array(model.DEON_WEIGHTS)
 _MAX_SCATTER_PX = 64   # window half-width cap of the reference's scattering sums
 
 
-def scatter_skin(hdr: np.ndarray, diffuse: np.ndarray, points: np.ndarray, hit: np.ndarray,
-                 skin: np.ndarray, depth: np.ndarray, camera: Camera, width: int, height: int,
-                 sss_width: float) -> None:
-    """Replace the diffuse term of skin pixels by its convolution with d'Eon's profile over
-    the skin seen in screen space: for each skin pixel, the other skin pixels within 3 sigma
-    of the widest Gaussian, weighted by each Gaussian at their world distance (so depth
-    discontinuities cut the kernel) and normalised per Gaussian (non-skin carries no
-    weight), then summed with d'Eon's per-channel weights (each channel's sum to 1)."""
-    variances = DEON_VARIANCES * (sss_width / PROFILE_RADIUS_MM) ** 2
+def scatter(hdr: np.ndarray, diffuse: np.ndarray, points: np.ndarray, hit: np.ndarray,
+            mine: np.ndarray, depth: np.ndarray, camera: Camera, width: int, height: int,
+            sss_width: float, kind: ScreenSpaceKind) -> None:
+    """Replace the diffuse term of one kind's pixels (``mine``, over the hits) by its
+    convolution with the kind's profile over that kind's pixels seen in screen space: for
+    each of them, the kind's other pixels within 3 sigma of the widest Gaussian, weighted by
+    each Gaussian at their world distance (so depth discontinuities cut the kernel) and
+    normalised per Gaussian (pixels of other kinds carry no weight), then summed with the
+    profile's per-channel weights (each channel's sum to 1)."""
+    variances = np.array(kind.variances) * (sss_width / PROFILE_RADIUS_MM) ** 2
+    weights = np.array(kind.weights)
     reach = 3 * np.sqrt(variances[-1])
     size = width * height
     img_d = np.zeros((size, 3))
     img_p = np.full((size, 3), np.nan)
     mask = np.zeros(size, bool)
-    img_d[hit[skin]], img_p[hit[skin]], mask[hit[skin]] = diffuse[skin], points[skin], True
+    img_d[hit[mine]], img_p[hit[mine]], mask[hit[mine]] = diffuse[mine], points[mine], True
     img_d, img_p, mask = (a.reshape(height, width, -1) for a in (img_d, img_p, mask))
     # Pixels per world unit across the view at depth 1 (perspective) or at any depth.
     focal = camera.projection_matrix(width / height, (width, height))[1, 1] * height / 2
@@ -59,9 +64,28 @@ def scatter_skin(hdr: np.ndarray, diffuse: np.ndarray, points: np.ndarray, hit: 
             num += g * pd[q][None]
             den += g
     per_gaussian = np.where(den > 0, num / np.where(den > 0, den, 1.0), img_d[None])
-    blurred = np.einsum("ic,ihwc->hwc", DEON_WEIGHTS, per_gaussian).reshape(size, 3)
-    idx = hit[skin]
-    hdr[idx] += blurred[idx] - diffuse[skin]
+    blurred = np.einsum("ic,ihwc->hwc", weights, per_gaussian).reshape(size, 3)
+    idx = hit[mine]
+    hdr[idx] += blurred[idx] - diffuse[mine]
+
+
+def scatter_kinds(hdr: np.ndarray, diffuse: np.ndarray, points: np.ndarray, hit: np.ndarray,
+                  kinds: np.ndarray, depth: np.ndarray, camera: Camera, width: int, height: int,
+                  sss_width: float) -> None:
+    """:func:`scatter` each registered screen-space kind over its own pixels; ``kinds`` is
+    the material kind (a string) of each hit."""
+    for kind in SCREEN_SPACE_KINDS.values():
+        mine = kinds == kind.name
+        if mine.any():
+            scatter(hdr, diffuse, points, hit, mine, depth, camera, width, height, sss_width, kind)
+
+
+def scatter_skin(hdr: np.ndarray, diffuse: np.ndarray, points: np.ndarray, hit: np.ndarray,
+                 skin: np.ndarray, depth: np.ndarray, camera: Camera, width: int, height: int,
+                 sss_width: float) -> None:
+    """:func:`scatter` with skin's profile, d'Eon's six Gaussians, over the ``skin`` hits."""
+    scatter(hdr, diffuse, points, hit, skin, depth, camera, width, height, sss_width,
+            SCREEN_SPACE_KINDS["skin"])
 
 
 def srgb_encode(c: np.ndarray) -> np.ndarray:

@@ -26,6 +26,7 @@ from pyrr import matrix33, matrix44
 
 from rawk import meshes
 from rawk.errors import SceneError, SettingsError
+from rawk.materials import SCREEN_SPACE_KINDS
 from rawk.paths import check_regular, check_text, confined, read_regular, show
 from rawk.settings import validate_overrides
 
@@ -757,7 +758,7 @@ class Material(Versioned):
                            "linear RGB"),
         "specular_power": _Field(_capped(_non_negative, 1e6, "the shader clamps to 65504"), "Exponent of the Blinn-Phong highlight: "
                                  "larger is smaller and sharper."),
-        "kind": _Field(_choice("opaque", "skin", "transparent"),
+        "kind": _Field(_choice("opaque", *SCREEN_SPACE_KINDS, "transparent"),
                        "`opaque`; `skin`: opaque, with screen-space subsurface scattering "
                        "(the `sss.*` settings); `transparent`: blended over what is behind it "
                        "with `opacity` (the `transparency` setting)."),
@@ -1104,7 +1105,8 @@ class Scene(Versioned):
                 "labels": {"": 0, **labels}}
 
     def material_kinds(self) -> frozenset[str]:
-        """The material kinds ("opaque", "skin", "transparent") the scene's parts are drawn with."""
+        """The material kinds ("opaque", "transparent", and the screen-space kinds of
+        rawk/materials.py: "skin", "marble") the scene's parts are drawn with."""
         return self._derived()[0]
 
     def shadow_casting_lights(self) -> tuple[Light, ...]:

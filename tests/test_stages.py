@@ -45,10 +45,11 @@ def test_the_default_stages_run_in_the_order_given_when_that_order_fits(gl_ctx):
     settings = rawk.Settings(**{"sss.mode": "jittered", "bloom.strength": 0.5, "aa": "fxaa"})
     stages = [st for st in default_stages() if st.name != "forward"]
     assert names(order(stages, settings)) == names(stages)
-    # Reversed, the declarations alone put every stage after what it reads; only the two
-    # stages drawing over hdr (skin, transparent) keep the order they were given in.
+    # Reversed, the declarations alone put every stage after what it reads; only the
+    # stages drawing over hdr (transparent, one per screen-space kind) keep the order they
+    # were given in.
     assert names(order(stages[::-1], settings)) == ["shadows", "geometry", "lighting", "resolve",
-                                                    "transparent", "skin", "bloom", "display", "aa"]
+                                                    "transparent", "marble", "skin", "bloom", "display", "aa"]
 
 
 def test_a_stage_runs_after_the_writers_of_what_it_reads_wherever_it_was_put():

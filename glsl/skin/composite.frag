@@ -1,6 +1,7 @@
 // ---------------------------------------------------------------------------------------
-// Skin composite after the separable blur (RawK material pass, Engel FMX 2011): the
-// scattered diffuse light plus the ambient and specular terms, which do not scatter.
+// Composite of a screen-space kind (KIND_ID) after the separable blur (RawK material pass,
+// Engel FMX 2011): the scattered diffuse light plus the ambient and specular terms, which
+// do not scatter.
 // ---------------------------------------------------------------------------------------
 #include "specular.glsl"
 #include "gbuffer.glsl"
@@ -14,7 +15,7 @@ out vec4 o_color;
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
 #if MASK_DISCARD
-    if (gbuffer_material(texel) != float(SKIN_ID)) discard;
+    if (gbuffer_material(texel) != float(KIND_ID)) discard;
 #endif
     vec3 albedo = gbuffer_albedo(texel);
     vec4 light = texelFetch(s_light, texel, 0);

@@ -2,32 +2,33 @@
 // Jittered screen-space subsurface scattering, one pass (RawK: Engel, FMX 2011, after
 // Hable, Borshukov, Hejl, "Fast Skin Shading", ShaderX7 ch. 2.4, 2009): a disc of jittered
 // taps, one direct, a mid ring and a wide ring, with per-channel weights so red scatters
-// farthest (the tables and their derivation are in rawk/stages/skin.py). Hable blurs in
-// texture space; here, as in RawK, the taps are laid on the screen, but in metres on the
-// skin (not Engel's tuned step ssLevel * width * pixelSize / (depth + correction * min(
-// |d depth|, maxdd))), stretched to pixels by depth and its gradient and guarded per tap
-// (include/sss.glsl, Jimenez et al. 2009). Taps off skin, off the tangent plane or off
-// screen carry no weight and the sum is renormalised per channel by the weight that did
-// count, so a uniformly lit patch stays as it is. Specular and ambient are added in the
-// same pass.
+// farthest (the tables and their derivation are in rawk/materials.py: Hable's for skin, a
+// ring kernel built from the profile for other kinds; KIND_ID selects the pixels). Hable
+// blurs in texture space; here, as in RawK, the taps are laid on the screen, but in metres
+// on the surface (not Engel's tuned step ssLevel * width * pixelSize / (depth + correction
+// * min(|d depth|, maxdd))), stretched to pixels by depth and its gradient and guarded per
+// tap (include/sss.glsl, Jimenez et al. 2009). Taps off the kind's pixels, off the tangent
+// plane or off screen carry no weight and the sum is renormalised per channel by the
+// weight that did count, so a uniformly lit patch stays as it is. Specular and ambient are
+// added in the same pass.
 // ---------------------------------------------------------------------------------------
 #include "sss.glsl"
 #include "specular.glsl"
 #include "gbuffer.glsl"
 
-uniform sampler2D s_diffuse;   // skin irradiance, rgb premultiplied by the skin mask in a
+uniform sampler2D s_diffuse;   // the kind's irradiance, rgb premultiplied by its mask in a
 uniform sampler2D s_light;
 uniform vec3 u_ambient;
-uniform vec2 u_offsets[TAPS];  // tap positions in Hable's units
+uniform vec2 u_offsets[TAPS];  // tap positions in the kernel's units (Hable's, or mm)
 uniform vec3 u_weights[TAPS];  // per-channel tap weights
-uniform float u_unit;          // metres on the skin per tap unit
+uniform float u_unit;          // metres on the surface per tap unit
 
 out vec4 o_color;
 
 void main() {
     ivec2 texel = ivec2(gl_FragCoord.xy);
 #if MASK_DISCARD
-    if (gbuffer_material(texel) != float(SKIN_ID)) discard;
+    if (gbuffer_material(texel) != float(KIND_ID)) discard;
 #endif
     float d = texelFetch(s_depth, texel, 0).r;
     vec2 g = sss_slope(texel, d);
@@ -45,7 +46,8 @@ void main() {
             weight += u_weights[i] * guard * c.a;
         }
     }
-    // The centre tap always counts (skin, on its own plane) and weighs > 0 in every channel.
+    // The centre tap always counts (the kind's own pixel, on its own plane) and weighs > 0
+    // in every channel.
     vec4 light = texelFetch(s_light, texel, 0);
     vec3 spec = light_specular(light, texel) * gbuffer_specular(texel);
     o_color = vec4(sum / weight + u_ambient * gbuffer_albedo(texel) + spec, 1.0);

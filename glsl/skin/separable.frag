@@ -1,19 +1,20 @@
 // ---------------------------------------------------------------------------------------
-// Separable screen-space subsurface scattering, the accurate path: d'Eon & Luebke's skin
-// diffusion profile, a sum of six Gaussians (GPU Gems 3 ch. 14, 2007), each one blurred
-// as a horizontal then a vertical 1-D pass (a 2-D Gaussian is the product of two 1-D ones)
-// and the six results summed with their per-channel weights. The taps of a pass are
+// Separable screen-space subsurface scattering, the accurate path: a kind's diffusion
+// profile as a sum of Gaussians (rawk/materials.py; for skin d'Eon & Luebke's six, GPU Gems
+// 3 ch. 14, 2007), each one blurred as a horizontal then a vertical 1-D pass (a 2-D
+// Gaussian is the product of two 1-D ones) and the results summed with their per-channel
+// weights. The taps of a pass are
 // evenly spaced over +-3 sigma; each reads its nearest pixel, weighted by the Gaussian at
 // that pixel's distance. Depth scaling and the per-tap guard are Jimenez et al.'s (include/sss.glsl);
 // taps that do not count are renormalised away, so each pass is a weighted average.
-// Horizontal passes write the blur with alpha 1 (the skin mask of the next pass's input);
+// Horizontal passes write the blur with alpha 1 (the kind's mask of the next pass's input);
 // vertical passes add weight * blur into the sum.
 // ---------------------------------------------------------------------------------------
 #include "sss.glsl"
 
-uniform sampler2D s_input;        // rgb premultiplied by the skin mask in a
+uniform sampler2D s_input;        // rgb premultiplied by the kind's mask in a
 uniform vec2 u_dir;               // (1, 0) or (0, 1)
-uniform float u_sigma;            // the Gaussian's standard deviation, metres on the skin
+uniform float u_sigma;            // the Gaussian's standard deviation, metres on the surface
 uniform float u_taps[TAPS];       // tap offsets in units of sigma
 uniform vec3 u_weight;            // the Gaussian's per-channel weight in the profile
 uniform float u_alpha;

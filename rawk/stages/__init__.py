@@ -13,18 +13,21 @@ from .geometry import GeometryStage
 from .lighting import LightingStage
 from .resolve import ResolveStage
 from .shadows import ShadowStage
-from .skin import SkinStage
+from .skin import ScatterStage, SkinStage, scatter_stages
 from .slots import HDR, LAYOUTS, MATERIAL_ID, Batch, ShadowMaps, gbuffer_defines, radiance_target
 from .transparent import ForwardStage, TransparentStage
 
 
 def default_stages() -> list[Stage]:
-    # ForwardStage replaces geometry, lighting, resolve and skin under pipeline=forward.
+    # ForwardStage replaces geometry, lighting, resolve and the scattering passes under
+    # pipeline=forward. scatter_stages(): one ScatterStage per screen-space kind of
+    # rawk/materials.py (skin, marble), each named after its kind.
     return [GeometryStage(), ShadowStage(), LightingStage(), ResolveStage(), ForwardStage(),
-            SkinStage(), TransparentStage(), BloomStage(), DisplayStage(), AntiAliasStage()]
+            *scatter_stages(), TransparentStage(), BloomStage(), DisplayStage(), AntiAliasStage()]
 
 
 __all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FrameIO", "View", "ShadowMaps", "Batch",
            "HDR", "LAYOUTS", "MATERIAL_ID", "gbuffer_defines", "radiance_target", "default_stages",
-           "GeometryStage", "ShadowStage", "LightingStage", "ResolveStage", "ForwardStage", "SkinStage",
+           "GeometryStage", "ShadowStage", "LightingStage", "ResolveStage", "ForwardStage", "ScatterStage",
+           "SkinStage", "scatter_stages",
            "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]

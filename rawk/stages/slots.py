@@ -19,12 +19,14 @@ from typing import Callable
 
 import moderngl
 
+from ..materials import SCREEN_SPACE_KINDS
 from .base import Target, Value
 
 # Material ids in the stencil and in gbuffer.albedo.a (exact in fp16 and as an 8-bit code:
-# at most 255). 0 is also what the stencil is cleared to, so pixels that hit nothing read as
+# at most 255): opaque 0 and each screen-space kind's own (rawk/materials.py: skin 1,
+# marble 2). 0 is also what the stencil is cleared to, so pixels that hit nothing read as
 # opaque.
-MATERIAL_ID = {"opaque": 0, "skin": 1}
+MATERIAL_ID = {"opaque": 0, **{k.name: k.id for k in SCREEN_SPACE_KINDS.values()}}
 
 # The colour targets of each G-buffer layout (setting ``gbuffer``; their channels are those
 # of glsl/include/gbuffer.glsl). full: 8 + 8 + 8 bytes; compact: 4 + 4 + 4. Both add the R32F
