@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 
+from rawk.materials import SCREEN_SPACE_KINDS
 from rawk.scene.values import (Field, Invalid, Vec3, capped, choice, non_negative, number,
                                reflectance, show_value, string, texture, vector)
 from rawk.scene.versioned import Versioned
@@ -39,10 +40,11 @@ class Material(Versioned):
                           "linear RGB"),
         "specular_power": Field(capped(non_negative, 1e6, "the shader clamps to 65504"), "Exponent of the Blinn-Phong highlight: "
                                 "larger is smaller and sharper."),
-        "kind": Field(choice("opaque", "skin", "transparent"),
-                      "`opaque`; `skin`: opaque, with screen-space subsurface scattering "
-                      "(the `sss.*` settings); `transparent`: blended over what is behind it "
-                      "with `opacity` (the `transparency` setting)."),
+        "kind": Field(choice("opaque", *SCREEN_SPACE_KINDS, "transparent"),
+                      "`opaque`; a screen-space kind (`skin`, `marble`): opaque, with its "
+                      "subsurface scattering profile applied in screen space (the `sss.*` "
+                      "settings); `transparent`: blended over what is behind it with "
+                      "`opacity` (the `transparency` setting)."),
         "opacity": Field(number(0.0, 1.0), "Coverage of a `transparent` material (1 hides "
                          "what is behind); other kinds ignore it."),
         "texture": Field(texture, "Image file multiplying `albedo` (decoded from sRGB; "

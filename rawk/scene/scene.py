@@ -180,7 +180,8 @@ class Scene(Versioned):
                 "labels": {"": 0, **labels}}
 
     def material_kinds(self) -> frozenset[str]:
-        """The material kinds ("opaque", "skin", "transparent") the scene's parts are drawn with."""
+        """The material kinds ("opaque", "transparent", and the screen-space kinds of
+        rawk/materials.py: "skin", "marble") the scene's parts are drawn with."""
         return self._derived()[0]
 
     def shadow_casting_lights(self) -> tuple[Light, ...]:

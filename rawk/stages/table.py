@@ -17,8 +17,7 @@ WHEN = {
     "shadows": "a light has `shadows: true`",
     "lighting": "`pipeline=prepass` and a light can contribute",
     "resolve": "`pipeline=prepass`; takes in display's pass when display comes next (`resolve+display`)",
-    "forward": "`pipeline=forward` (instead of geometry, lighting, resolve and skin)",
-    "skin": "a `skin` material, `sss.mode` ≠ off, `pipeline=prepass`",
+    "forward": "`pipeline=forward` (instead of geometry, lighting, resolve and the scattering kinds)",
     "transparent": "a `transparent` material",
     "bloom": "`bloom.strength` > 0",
     "display": "always",
@@ -27,7 +26,7 @@ WHEN = {
 
 # What the built-in stages do, in a line.
 DOES = {
-    "geometry": "every opaque and skin part into the G-buffer, one instanced draw per mesh "
+    "geometry": "every opaque and screen-space-kind part into the G-buffer, one instanced draw per mesh "
                 "(`gbuffer=compact`: RG16 octahedral normals and two RGBA8 targets); `depth` is "
                 "the linear view depth where the pixel's ray meets the triangle's plane, the "
                 "stencil the material id",
@@ -37,7 +36,6 @@ DOES = {
                 "RGB specular in `light.specular`), by per-light boxes, tiles or a compute pass",
     "resolve": "`hdr` = ambient·albedo + light·albedo + specular (background where nothing was hit)",
     "forward": "every part lit in one pass by the lights touching it (the baseline)",
-    "skin": "`hdr` of skin pixels: SSSSS-blurred diffuse + specular + ambient",
     "transparent": "forward-lit blended objects over `hdr` (`sorted`, or `wboit` with two sums)",
     "bloom": "`post` = `hdr` + bloom (`frame.hdr` stays as it was)",
     "display": "`color` from `post` or `hdr`: exposure, tone map, sRGB",
