@@ -14,7 +14,7 @@ from pathlib import Path
 
 import jsonschema
 import pytest
-from hypothesis import HealthCheck, given, seed, settings
+from hypothesis import HealthCheck, example, given, seed, settings
 from hypothesis import strategies as st
 
 from rawk import scene_format
@@ -370,6 +370,9 @@ PATHS = ["camera.fov_y", "materials.m.albedo", "materials.m.specular", "material
 @seed(20261217)
 @settings(max_examples=1000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(st.tuples(st.sampled_from(PATHS), values), min_size=1, max_size=2))
+# Found by the search: a scale one float64 ulp past float32's range, which the schema of
+# transform.scale did not bound as the loader does.
+@example([("meshes.1.transform.scale", -3.402823466385289e+38)])
 def test_a_perturbed_scene_loads_exactly_when_it_validates(changes):
     doc = base()
     for path, value in changes:

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 from pyrr import matrix33
 
-from rawk.scene.values import Field, FieldError, Invalid, Vec3, finite, show_value, vector
+from rawk.scene.values import FLOAT32_MAX, Field, FieldError, Invalid, Vec3, finite, show_value, vector
 
 
 def euler_matrix(degrees_xyz=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -30,7 +30,8 @@ def _scale(value: Any) -> Vec3:
     return s
 
 
-_non_zero = {"type": "number", "not": {"const": 0}}
+# finite() bounds a factor to float32, as every number of a scene is (values.number).
+_non_zero = {"type": "number", "not": {"const": 0}, "minimum": -FLOAT32_MAX, "maximum": FLOAT32_MAX}
 _scale.schema = {"anyOf": [_non_zero, {"type": "array", "items": _non_zero,
                                        "minItems": 3, "maxItems": 3}]}
 
