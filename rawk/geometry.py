@@ -11,7 +11,7 @@ import numpy as np
 
 from rawk.errors import SceneError
 
-__all__ = ["EmptyMesh", "Geometry", "vertex_normals"]
+__all__ = ["EmptyMesh", "Geometry", "uv_tangents", "vertex_normals"]
 
 _uids = itertools.count(1)
 
@@ -30,15 +30,18 @@ class Geometry:
     """Immutable triangle arrays ready for GL; build with :meth:`from_arrays`.
 
     ``positions``/``normals`` float32 (N, 3) (normals unit length), ``texcoords`` float32
-    (N, 2) or None, ``colors`` float32 (N, 3) linear RGB or None, ``indices`` uint32 (M, 3)
-    with counter-clockwise front faces. ``uid`` is unique per Geometry (GPU-buffer key),
-    ``bounds`` is the float64 (2, 3) min/max of the positions.
+    (N, 2) or None, ``colors`` float32 (N, 3) linear RGB or None, ``tangents`` float32
+    (N, 4) or None (a file's: unit xyz along increasing u, w = ±1 the handedness, the
+    bitangent being w · normal × tangent), ``indices`` uint32 (M, 3) with counter-clockwise
+    front faces. ``uid`` is unique per Geometry (GPU-buffer key), ``bounds`` is the float64
+    (2, 3) min/max of the positions.
     """
 
     positions: np.ndarray
     normals: np.ndarray
     texcoords: np.ndarray | None
     colors: np.ndarray | None
+    tangents: np.ndarray | None
     indices: np.ndarray
     uid: int
     name: str
@@ -65,14 +68,28 @@ class Geometry:
             object.__setattr__(self, "_closed", closed)
         return closed
 
+    def tangent_frames(self) -> np.ndarray | None:
+        """float32 (N, 4) tangents for normal mapping: the file's, else :func:`uv_tangents`
+        of the texcoords (computed once); None without texcoords."""
+        if self.tangents is not None or self.texcoords is None:
+            return self.tangents
+        frames = self.__dict__.get("_tangents")
+        if frames is None:
+            frames = _frozen(uv_tangents(self.positions, self.normals, self.texcoords,
+                                         self.indices).astype(np.float32))
+            object.__setattr__(self, "_tangents", frames)
+        return frames
+
     @classmethod
     def from_arrays(cls, positions, indices, normals=None, texcoords=None, colors=None,
-                    name: str = "mesh") -> Geometry:
+                    name: str = "mesh", tangents=None) -> Geometry:
         """Validate and repair mesh arrays.
 
         Vertices with NaN/Inf are dropped with their triangles, zero-area triangles are
         dropped, unreferenced vertices removed; missing, non-finite or zero normals are
         replaced by area-weighted vertex normals. Indices must be integral and in range.
+        Tangents (N, 4) are kept only with texcoords and only if every one is finite with a
+        non-zero xyz (else they are generated from the texcoords when needed).
         """
         label = f"mesh '{name}'"
         pos = _array(positions, 3, "positions", label)
@@ -82,7 +99,7 @@ class Geometry:
         idx = _indices(indices, n, label)
         extra = {key: None if value is None else _array(value, width, key, label, n)
                  for key, value, width in (("normals", normals, 3), ("texcoords", texcoords, 2),
-                                           ("colors", colors, (3, 4)))}
+                                           ("colors", colors, (3, 4)), ("tangents", tangents, 4))}
 
         # Keep triangles whose corners are finite and that have area at float32 precision.
         xyz = _rows(pos)
@@ -144,12 +161,17 @@ class Geometry:
             colors = np.clip(np.nan_to_num(colors[used, :3], nan=0.0, posinf=0.0, neginf=0.0),
                              0.0, None)
 
+        tangents = extra["tangents"]
+        if tangents is not None:
+            tangents = _file_tangents(tangents[used], texcoords is not None)
+
         g = object.__new__(cls)
         d = g.__dict__
         d["positions"] = _frozen(pos)
         d["normals"] = _frozen(normals)
         d["texcoords"] = None if texcoords is None else _frozen(texcoords.astype(np.float32))
         d["colors"] = None if colors is None else _frozen(colors.astype(np.float32))
+        d["tangents"] = None if tangents is None else _frozen(tangents)
         d["indices"] = _frozen(idx.astype(np.uint32))
         d["uid"] = next(_uids)
         d["name"] = str(name)
@@ -197,6 +219,52 @@ def vertex_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         summed = _summed(corner, _cross(_sub(c1, c0), _sub(c2, c0)), len(positions))
         return np.stack(summed, axis=1) / np.sqrt(_dot(summed, summed))[:, None]
+
+
+def _file_tangents(tangents: np.ndarray, textured: bool) -> np.ndarray | None:
+    """A file's tangents as unit xyz and w = ±1, or None when unusable."""
+    t = np.asarray(tangents, np.float64)
+    length = np.linalg.norm(t[:, :3], axis=1)
+    if not textured or not (np.isfinite(t).all() and (length > 1e-12).all()):
+        return None
+    w = np.where(t[:, 3] < 0.0, -1.0, 1.0)
+    return np.column_stack([t[:, :3] / length[:, None], w]).astype(np.float32)
+
+
+def uv_tangents(positions: np.ndarray, normals: np.ndarray, texcoords: np.ndarray,
+                indices: np.ndarray) -> np.ndarray:
+    """Per-vertex tangents (N, 4) from the texcoords, MikkTSpace-like: each triangle's
+    dP/du and dP/dv (weighted by the triangle's area in uv, the sign of its uv winding kept)
+    summed over the vertex's triangles, the u direction made orthogonal to the normal and
+    unit, w = sign((n × t) · dP/dv): -1 where the uvs are mirrored. Where the uvs give no
+    direction, any unit vector orthogonal to the normal, w = 1."""
+    p = np.asarray(positions, np.float64)
+    n = np.asarray(normals, np.float64)
+    uv = np.asarray(texcoords, np.float64)
+    idx = np.asarray(indices, np.int64)
+    e1, e2 = p[idx[:, 1]] - p[idx[:, 0]], p[idx[:, 2]] - p[idx[:, 0]]
+    d1, d2 = uv[idx[:, 1]] - uv[idx[:, 0]], uv[idx[:, 2]] - uv[idx[:, 0]]
+    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
+    sign = np.where(det < 0.0, -1.0, 1.0)[:, None]
+    # dP/du and dP/dv times |det|: triangles count by their uv area.
+    tu = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * sign
+    tv = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * sign
+    t_sum, b_sum = np.zeros_like(p), np.zeros_like(p)
+    for k in range(3):
+        np.add.at(t_sum, idx[:, k], tu)
+        np.add.at(b_sum, idx[:, k], tv)
+    t = t_sum - n * np.einsum("ij,ij->i", t_sum, n)[:, None]
+    length = np.linalg.norm(t, axis=1)
+    bad = length <= 1e-12 * np.maximum(np.linalg.norm(t_sum, axis=1), 1e-300)
+    bad |= length == 0.0
+    if bad.any():  # any direction orthogonal to the normal
+        axis = np.where(np.abs(n[bad, 0:1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+        t[bad] = axis - n[bad] * np.einsum("ij,ij->i", axis, n[bad])[:, None]
+        length[bad] = np.linalg.norm(t[bad], axis=1)
+    t /= length[:, None]
+    w = np.where(np.einsum("ij,ij->i", np.cross(n, t), b_sum) < 0.0, -1.0, 1.0)
+    w[bad] = 1.0
+    return np.column_stack([t, w])
 
 
 def _is_closed(positions: np.ndarray, indices: np.ndarray) -> bool:

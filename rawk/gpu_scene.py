@@ -11,6 +11,8 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
+from . import gpu_surface
+from .gpu_surface import Surface
 from .scene import Scene, last_stamp
 
 # Interleaved vertex layout: position, normal, texcoord, colour.
@@ -30,6 +32,7 @@ class GpuMesh:
     nbytes: int
     closed: bool             # Geometry.closed: back faces may be culled from outside
     colored: bool            # has vertex colours (else the buffer holds ones)
+    tangents: moderngl.Buffer | None = None   # "4f" in_tangent, made for normal-mapped parts
 
 
 @dataclass
@@ -45,6 +48,12 @@ class DrawItem:
     opacity: float
     instance: object          # the MeshInstance (its version tells the shadow cache it moved)
     sphere: np.ndarray        # world bounding sphere (cx, cy, cz, r)
+    surface: Surface | None = None   # maps and model-file parameters (None: a plain material)
+
+    @property
+    def shadow_key(self) -> tuple:
+        """What of the material changes the shadow maps it is drawn into."""
+        return () if self.surface is None else self.surface.shadow_key + (self.texture.glo,)
 
 
 def vertex_content(program: moderngl.Program, mesh: "GpuMesh") -> tuple:
@@ -55,16 +64,26 @@ def vertex_content(program: moderngl.Program, mesh: "GpuMesh") -> tuple:
     return (mesh.vbo, fmt, *names)
 
 
+def vertex_contents(program: moderngl.Program, mesh: "GpuMesh") -> list[tuple]:
+    """Every vertex buffer of the mesh that ``program`` reads: the interleaved one, and the
+    tangents when it reads ``in_tangent``."""
+    contents = [vertex_content(program, mesh)]
+    if "in_tangent" in program and mesh.tangents is not None:
+        contents.append((mesh.tangents, "4f", "in_tangent"))
+    return contents
+
+
 @dataclass
 class Batch:
-    """Consecutive instances of one mesh with one texture, material kind and handedness:
-    one draw."""
+    """Consecutive instances of one mesh with one texture, material kind, surface and
+    handedness: one draw."""
     mesh: GpuMesh
     texture: moderngl.Texture
     kind: str
     mirrored: bool           # the model matrices flip handedness (and the winding)
     first: int
     count: int
+    surface: Surface | None = None
 
 
 @dataclass
@@ -87,16 +106,17 @@ class Opaque:
         # A stable sort keeps the scene's order inside a batch; kinds first so the stencil
         # reference changes once per kind.
         order = sorted(range(n), key=lambda i: (kind_order[items[i].kind], id(items[i].mesh),
-                                                items[i].texture.glo, flip[i]))
+                                                items[i].texture.glo, flip[i],
+                                                items[i].surface.order if items[i].surface else 0))
         items, models, flip = [items[i] for i in order], models[order], flip[order]
         batches: list[Batch] = []
         for i, it in enumerate(items):
             last = batches[-1] if batches else None
             if (last and last.mesh is it.mesh and last.texture is it.texture and last.kind == it.kind
-                    and last.mirrored == flip[i]):
+                    and last.mirrored == flip[i] and last.surface is it.surface):
                 last.count += 1
             else:
-                batches.append(Batch(it.mesh, it.texture, it.kind, bool(flip[i]), i, 1))
+                batches.append(Batch(it.mesh, it.texture, it.kind, bool(flip[i]), i, 1, it.surface))
         materials = np.zeros((n, 2, 4), np.float32)
         for i, it in enumerate(items):
             materials[i, 0] = (*it.albedo, flip[i])
@@ -110,6 +130,12 @@ def bounding_sphere(geometry, model: np.ndarray) -> np.ndarray:
     centre = model[:3, :3] @ ((lo + hi) / 2) + model[:3, 3]
     scale = np.linalg.norm(model[:3, :3], axis=0).max()
     return np.append(centre, np.linalg.norm(hi - lo) / 2 * scale)
+
+
+def _release_mesh(gm: GpuMesh) -> None:
+    for buffer in (gm.vbo, gm.ibo, gm.tangents):
+        if buffer is not None:
+            buffer.release()
 
 
 def pack_lights(lights) -> np.ndarray:
@@ -130,7 +156,9 @@ class GpuScene:
     def __init__(self, ctx: moderngl.Context) -> None:
         self.ctx = ctx
         self.meshes: dict[int, GpuMesh] = {}
-        self.textures: dict[int, tuple[object, moderngl.Texture]] = {}
+        # (id(image), sRGB) -> (image, texture): colour is decoded from sRGB, maps are not
+        self.textures: dict[tuple[int, bool], tuple[object, moderngl.Texture]] = {}
+        self._surfaces: dict[tuple, Surface] = {}
         self._vaos: dict[tuple[int, int], moderngl.VertexArray] = {}
         self.white = ctx.texture((1, 1), 4, b"\xff\xff\xff\xff")
         self.light_vbo: moderngl.Buffer | None = None
@@ -163,10 +191,16 @@ class GpuScene:
             self.meshes[geometry.uid] = gm
         return gm
 
-    def _texture(self, image) -> moderngl.Texture:
+    def _tangents(self, gm: GpuMesh, geometry) -> None:
+        if gm.tangents is None:
+            data = np.ascontiguousarray(geometry.tangent_frames(), np.float32)
+            gm.tangents = self.ctx.buffer(data.tobytes())
+            gm.nbytes += gm.tangents.size
+
+    def _texture(self, image, srgb: bool = True) -> moderngl.Texture:
         if image is None:
             return self.white
-        entry = self.textures.get(id(image))
+        entry = self.textures.get((id(image), srgb))
         if entry is None or entry[0] is not image:
             img = np.ascontiguousarray(np.asarray(image, np.uint8))
             if img.ndim == 2:
@@ -175,20 +209,21 @@ class GpuScene:
                 img = np.concatenate([img, np.full(img.shape[:2] + (1,), 255, np.uint8)], axis=2)
             # GL rows start at the bottom; glTF/OBJ images start at the top with v = 0 at the
             # bottom (trimesh flips v for glTF), so upload as-is flipped.
+            # GL_SRGB8_ALPHA8: decoded on fetch; GL_RGBA8 for maps of linear data
             tex = self.ctx.texture((img.shape[1], img.shape[0]), 4, img[::-1].tobytes(),
-                                   internal_format=0x8C43)  # GL_SRGB8_ALPHA8: decoded on fetch
+                                   internal_format=0x8C43 if srgb else 0x8058)
             tex.build_mipmaps()
             tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
             tex.repeat_x = tex.repeat_y = True
             entry = (image, tex)
-            self.textures[id(image)] = entry
+            self.textures[(id(image), srgb)] = entry
         return entry[1]
 
     def vao(self, program: moderngl.Program, mesh: GpuMesh) -> moderngl.VertexArray:
         key = (program.glo, id(mesh))
         vao = self._vaos.get(key)
         if vao is None:
-            vao = self.ctx.vertex_array(program, [vertex_content(program, mesh)], mesh.ibo)
+            vao = self.ctx.vertex_array(program, vertex_contents(program, mesh), mesh.ibo)
             self._vaos[key] = vao
         return vao
 
@@ -237,16 +272,25 @@ class GpuScene:
     def _instance_items(self, inst) -> tuple[list[DrawItem], list[int], list[int]]:
         """An instance's draw items, uploading its meshes and textures as needed."""
         items, uids, textures = [], [], []
+
+        def texture(image, srgb: bool = True) -> moderngl.Texture:
+            textures.append((id(image), srgb))
+            return self._texture(image, srgb)
+
         for part, material in zip(inst.parts, inst.part_materials()):
             gm = self._mesh(part.geometry)
             uids.append(part.geometry.uid)
             tex = self._texture(material.texture)
             if material.texture is not None:
-                textures.append(id(material.texture))
+                textures.append((id(material.texture), True))
+            surface = gpu_surface.build(material, part.geometry, texture, self._surfaces)
+            if surface is not None and surface.tangents:
+                self._tangents(gm, part.geometry)
             model = inst.transform @ part.transform
-            items.append(DrawItem(gm, model, tuple(material.albedo), tuple(material.specular_rgb),
-                                  float(material.specular_power), tex, material.kind,
-                                  float(material.opacity), inst, bounding_sphere(part.geometry, model)))
+            albedo, specular, power = material.constants()
+            items.append(DrawItem(gm, model, tuple(albedo), tuple(specular), float(power), tex,
+                                  material.kind, float(material.opacity), inst,
+                                  bounding_sphere(part.geometry, model), surface))
         return items, uids, textures
 
     def sync(self, scene: Scene) -> None:
@@ -271,10 +315,11 @@ class GpuScene:
             gm = self.meshes.pop(uid)
             for key in [k for k in self._vaos if k[1] == id(gm)]:
                 self._vaos.pop(key).release()
-            gm.vbo.release()
-            gm.ibo.release()
+            _release_mesh(gm)
         for key in [k for k in self.textures if k not in used_tex]:
             self.textures.pop(key)[1].release()
+        used_surfaces = {id(it.surface) for it in items}
+        self._surfaces = {k: s for k, s in self._surfaces.items() if id(s) in used_surfaces}
         self.items = items
         self._opaque = None
         self._sync_lights(scene)
@@ -295,9 +340,9 @@ class GpuScene:
             vao.release()
         self._vaos.clear()
         for gm in self.meshes.values():
-            gm.vbo.release()
-            gm.ibo.release()
+            _release_mesh(gm)
         self.meshes.clear()
+        self._surfaces = {}
         for _, tex in self.textures.values():
             tex.release()
         self.textures.clear()

@@ -1,7 +1,9 @@
 // ---------------------------------------------------------------------------------------
 // Ambient + resolve (Engel 2008): radiance = A a + L_rgb a + spec s, the specular term as
 // include/specular.glsl rebuilds it from the light buffer. With DISPLAY, also the display
-// stage's tone-mapped colour (include/display.glsl), when nothing comes between them.
+// stage's tone-mapped colour (include/display.glsl), when nothing comes between them. With
+// HAS_EMISSION, radiance = A a o + e + ...: gbuffer.emission's emitted radiance e and
+// ambient occlusion o (rawk/stages/geometry.py).
 // ---------------------------------------------------------------------------------------
 #include "common.glsl"
 #include "gbuffer.glsl"
@@ -18,6 +20,9 @@ uniform sampler2D s_light;
 #endif
 uniform vec3 u_ambient;
 uniform vec3 u_background;
+#if HAS_EMISSION
+uniform sampler2D s_emission;
+#endif
 
 // HDR 0 (only with DISPLAY): the caller keeps no hdr, so the colour is the only output.
 #if HDR
@@ -40,7 +45,12 @@ void main() {
         return;
     }
     vec3 albedo = gbuffer_albedo(texel);
+#if HAS_EMISSION
+    vec4 emission = texelFetch(s_emission, texel, 0);
+    vec3 radiance = u_ambient * albedo * emission.a + emission.rgb;
+#else
     vec3 radiance = u_ambient * albedo;
+#endif
 #if HAS_LIGHT
     vec3 s = gbuffer_specular(texel);
     vec4 light = texelFetch(s_light, texel, 0);

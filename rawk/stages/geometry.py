@@ -7,13 +7,21 @@ test) and into the albedo target's alpha, for passes that test it in the shader 
 The colour targets' formats are the setting ``gbuffer``'s (:data:`rawk.stages.slots.LAYOUTS`); what each
 channel holds and how it is encoded is ``glsl/include/gbuffer.glsl``'s, which every program
 that reads them includes with :func:`gbuffer_defines`.
+
+Parts whose materials carry maps or model-file parameters (a :class:`rawk.gpu_surface.Surface`:
+metallic-roughness, normal, specular, emissive and occlusion maps, cut-outs, uv transforms)
+are drawn by variants of the same program that sample them, per batch. When some opaque
+part emits or occludes ambient light, the pass also writes ``gbuffer.emission`` (RGBA16F:
+rgb emitted radiance, a the ambient occlusion factor; (0, 0, 0, 1) elsewhere), which the
+resolve pass adds; frames without such parts neither allocate nor draw it.
 """
 from __future__ import annotations
 
 import moderngl
 import numpy as np
 
-from ..gpu_scene import vertex_content
+from ..gpu_scene import vertex_contents
+from ..gpu_surface import PLAIN, scene_emits
 from .base import Stage, Target
 from .slots import LAYOUTS, MATERIAL_ID, gbuffer_defines
 
@@ -33,6 +41,9 @@ INSTANCE_ID_VEC4 = INSTANCE_ATTRS.index("i_normal0")   # its w is the id: offset
 MIN_INSTANCES = 64
 # The instance output's value where nothing was hit.
 NO_INSTANCE = -1
+EMISSION = {"gbuffer.emission": Target("rgba16f")}   # rgb emitted radiance, a ambient occlusion
+# Model-file parameters as defines of glsl/geometry/gbuffer.frag.
+MAPPING = {"DIELECTRIC_F0": "0.04", "ROUGH_POWER_MAX": "4095.0"}
 
 
 class GeometryStage(Stage):
@@ -47,12 +58,14 @@ class GeometryStage(Stage):
         self._staging: np.ndarray | None = None   # the buffer's contents, reused across frames
         self._staged = None                       # the Opaque whose materials it holds
         self._vaos: dict[tuple[int, int], moderngl.VertexArray] = {}   # (program, batch first)
+        self._emission = False   # this frame's scene has parts that emit or occlude ambient
 
     def needed(self, scene, settings) -> bool:
+        self._emission = settings.pipeline == "prepass" and scene_emits(scene)
         return settings.pipeline == "prepass"
 
     def writes(self, settings):
-        return {**LAYOUTS[settings.get("gbuffer")], **self.DEPTHS}
+        return {**LAYOUTS[settings.get("gbuffer")], **self.DEPTHS, **(EMISSION if self._emission else {})}
 
     def optional_writes(self, settings):
         # The MeshInstance id of each pixel: exact integers, nothing blends or filters them.
@@ -107,7 +120,7 @@ class GeometryStage(Stage):
         key = (prog.glo, batch.first)
         vao = self._vaos.get(key)
         if vao is None:
-            vao = io.ctx.vertex_array(prog, [vertex_content(prog, batch.mesh)], batch.mesh.ibo)
+            vao = io.ctx.vertex_array(prog, vertex_contents(prog, batch.mesh), batch.mesh.ibo)
             for k, name in enumerate(INSTANCE_ATTRS):
                 if name in prog:
                     vao.bind(prog[name].location, "f", self._buffer, "4f", divisor=1,
@@ -137,20 +150,24 @@ class GeometryStage(Stage):
         if ids:
             io.framebuffer(["gbuffer.instance"]).use()
             gl.clear_color_int(NO_INSTANCE)
+        emission = io.writing("gbuffer.emission")
+        if emission:   # no emission, full ambient where nothing emissive is drawn
+            io.framebuffer(["gbuffer.emission"]).clear(0.0, 0.0, 0.0, 1.0)
         colors = ["gbuffer.normal", "gbuffer.albedo", "gbuffer.specular", "depth"]
-        fbo = io.framebuffer(colors + ["gbuffer.instance"] * ids, "zbuffer")
+        fbo = io.framebuffer(colors + ["gbuffer.instance"] * ids + ["gbuffer.emission"] * emission,
+                             "zbuffer")
         fbo.use()
         ctx.enable(moderngl.DEPTH_TEST)
         ctx.depth_func = "<"
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
         try:
-            self._draw(io, ids)
+            self._draw(io, ids, emission)
         finally:
             gl.stencil(False)
             ctx.disable(moderngl.DEPTH_TEST | moderngl.CULL_FACE)
             ctx.cull_face = "back"
 
-    def _draw(self, io, ids: bool) -> None:
+    def _draw(self, io, ids: bool, emission: bool) -> None:
         ctx, view, gl = io.ctx, io.view, io.gl
         opaque = io.gpu.opaque(MATERIAL_ID)
         if opaque.items:
@@ -161,18 +178,21 @@ class GeometryStage(Stage):
         reach = view.near_reach
         outside = np.linalg.norm(opaque.spheres[:, :3] - eye, axis=1) > opaque.spheres[:, 3] + reach
         stencil = None
-        programs: dict[tuple[bool, bool], moderngl.Program] = {}
+        programs: dict[tuple, moderngl.Program] = {}
         materials: dict[int, float | None] = {}   # program -> the u_material it holds
         for batch in opaque.batches:
             # Plain materials skip the texture and vertex-colour varyings (fewer per-vertex
             # outputs and no texture fetch: the common case of untextured meshes).
-            variant = (batch.texture is not io.gpu.white, batch.mesh.colored)
+            textured = batch.texture is not io.gpu.white
+            surface = batch.surface
+            extra = {**PLAIN, "UV": textured, **(surface.defines if surface else {}), "EMISSION": emission}
+            variant = (textured, batch.mesh.colored, tuple(extra.values()))
             prog = programs.get(variant)
             if prog is None:                    # this frame's uniforms, once per program
                 prog = programs[variant] = io.programs.get(
                     "geometry/gbuffer.vert", "geometry/gbuffer.frag",
                     defines={"TEXTURED": variant[0], "VERTEX_COLOR": variant[1], "IDS": ids,
-                             **gbuffer_defines(io.settings)})
+                             **gbuffer_defines(io.settings), **extra, **MAPPING})
                 io.uniforms(prog, u_proj=view.proj, s_texture=0, u_viewport=(view.width, view.height),
                             **view.view_uniforms())
                 materials[prog.glo] = None
@@ -191,5 +211,11 @@ class GeometryStage(Stage):
             if materials[prog.glo] != material:
                 materials[prog.glo] = material
                 io.uniforms(prog, u_material=float(material))
-            batch.texture.use(0)
+            if surface is None:
+                batch.texture.use(0)
+            else:                               # s_texture first: unit 0, as set above
+                io.bind(prog, s_texture=batch.texture, **surface.maps)
+                io.uniforms(prog, **surface.uniforms)
+            if emission and not (surface and surface.defines["EMISSION"]):
+                io.uniforms(prog, u_emissive=(0.0, 0.0, 0.0))   # programs are shared
             self._vao(io, prog, batch).render(moderngl.TRIANGLES, instances=batch.count)

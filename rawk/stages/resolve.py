@@ -1,7 +1,10 @@
 """Ambient + resolve: albedo times ambient and diffuse light, plus specular, into ``hdr``
-(and the display stage's ``color`` too when display runs right after it)."""
+(and the display stage's ``color`` too when display runs right after it). Where the
+geometry pass wrote ``gbuffer.emission`` (a scene with emissive or ambient-occluded parts),
+the emitted radiance is added and the ambient term scaled by the occlusion."""
 from __future__ import annotations
 
+from ..gpu_surface import scene_emits
 from .base import Stage
 from .slots import HDR, gbuffer_defines
 
@@ -9,14 +12,18 @@ from .slots import HDR, gbuffer_defines
 class ResolveStage(Stage):
     name = "resolve"
 
+    def __init__(self) -> None:
+        self._emission = False   # this frame's scene has parts that emit or occlude ambient
+
     def reads(self, settings):
         return ("gbuffer.albedo", "depth")
 
     def optional_reads(self, settings):
         # No light stage with no lit light: the ambient term alone.
-        return ("gbuffer.specular", "light", "light.specular")
+        return ("gbuffer.specular", "light", "light.specular") + ("gbuffer.emission",) * self._emission
 
     def needed(self, scene, settings) -> bool:
+        self._emission = settings.pipeline == "prepass" and scene_emits(scene)
         return settings.pipeline == "prepass"
 
     def writes(self, settings):
@@ -34,8 +41,9 @@ class ResolveStage(Stage):
         # With display inside the pass and nothing reading hdr afterwards (the caller did
         # not ask for it), only the colour is written: hdr is the pass's widest write.
         hdr = display is None or "hdr" in io.live
+        emission = io.has("gbuffer.emission")
         defines = {"HAS_LIGHT": has_light, "SPECULAR_RGB": rgb, "DISPLAY": display is not None, "HDR": hdr,
-                   **gbuffer_defines(io.settings)}
+                   "HAS_EMISSION": emission, **gbuffer_defines(io.settings)}
         if display is not None:
             defines.update(display.defines(io.settings))
         prog = io.programs.get("fullscreen.vert", "resolve/resolve.frag", defines=defines)
@@ -44,6 +52,8 @@ class ResolveStage(Stage):
             samplers.update(s_specular="gbuffer.specular", s_light="light")
         if rgb:
             samplers["s_light_specular"] = "light.specular"
+        if emission:
+            samplers["s_emission"] = "gbuffer.emission"
         io.bind(prog, **samplers)
         io.uniforms(prog, u_ambient=tuple(io.scene.ambient), u_background=tuple(io.scene.background))
         if display is not None:

@@ -25,6 +25,7 @@ from .. import cache
 from ..errors import ContextError, SettingsError
 from ..gpu_scene import LIGHT_ATTRS, pack_lights
 from .base import FRONT_FACE, Stage
+from .shadow_surfaces import draw_surfaces
 from .slots import MATERIAL_ID, SHADOWS, Batch, ShadowMaps
 
 PATHS = ("gs", "vs", "sixpass")
@@ -189,6 +190,9 @@ class ShadowStage(Stage):
             ctx.cull_face = "back"
         else:
             pool.layered.use()
+        # Cut-outs and double-sided parts: face by face, by a program of their own.
+        special = [it for it in items if it.surface is not None]
+        items = [it for it in items if it.surface is None]
         for f in range(6 if path == "sixpass" else 1):
             if path == "sixpass":
                 pool.use_layer(base + f)
@@ -199,6 +203,8 @@ class ShadowStage(Stage):
                     ctx.front_face = "cw" if mirrored else "ccw"
                 io.uniforms(prog, u_model=item.model, u_mirrored=mirrored)
                 io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
+        if special:
+            draw_surfaces(io, pool, special, base, light.position, NEAR * extent, extent)
         ctx.blend_equation = moderngl.FUNC_ADD
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
         ctx.front_face = FRONT_FACE          # the camera's again (base.FLIP_Y)
@@ -234,7 +240,8 @@ class ShadowStage(Stage):
 
         def signature(i):
             return (lights[i].version,) + tuple((id(items[j].instance), items[j].instance.version,
-                                                 items[j].mesh.count) for j in np.flatnonzero(touches[i]))
+                                                 items[j].mesh.count, items[j].shadow_key)
+                                                for j in np.flatnonzero(touches[i]))
 
         def assign(batch) -> list[tuple[int, Slot]]:
             """Slots for this batch's lights and the maps that must be rendered now."""
