@@ -92,13 +92,13 @@ def describe(material: Material, geometry) -> tuple[dict[str, bool], dict[str, s
     if material.alpha_cutoff is not None:
         d["ALPHA_CUTOFF"] = True
         uniforms.update(u_alpha=material.opacity, u_alpha_cutoff=material.alpha_cutoff)
-    if not any(d.values()) and not material.double_sided:
-        return None
     sampled = list(maps) + ["texture"] * (material.texture is not None)
     if any(material.uv_transform(name).tobytes() != _IDENTITY for name in sampled):
         d["UV_TRANSFORM"] = True
         for name in sampled:
             uniforms[SAMPLERS[name][1]] = material.uv_transform(name)
+    if not any(d.values()) and not material.double_sided:
+        return None
     d["UV"] = bool(sampled)
     return d, maps, uniforms
 

@@ -16,7 +16,10 @@ visibility by a ray cast from the surface to each shadowed light's centre. The r
   either way); ambient and specular do not scatter. With ``sss.mode=off`` the GPU's
   difference from it is what scattering contributes.
 * Textures are sampled bilinearly at full resolution, without mipmaps; the GPU's trilinear
-  mipmaps differ where a texture is minified.
+  mipmaps differ where a texture is minified. Model-file materials (metallic-roughness,
+  normal, specular, emissive and occlusion maps, uv transforms) are evaluated per hit as
+  the geometry pass does (rawk.reference_materials); a cut-out's holes are skipped by
+  primary and shadow rays alike.
 * Post effects (bloom, anti-aliasing) are not modelled: ``frame.color`` is only exposure,
   tone map and sRGB of ``frame.hdr``.
 
@@ -38,7 +41,7 @@ import numpy as np
 from .errors import ContextError
 from .frame import Frame, frame_meta, semantic_from_instance
 from .reference_lighting import Surface, Triangles, shade
-from .reference_rays import BoxCaster, Caster, NoCaster, TrimeshCaster
+from .reference_rays import BoxCaster, Caster, CutoutCaster, NoCaster, TrimeshCaster
 # DEON_*: re-exported (as numpy arrays, as before; rawk.model holds them).
 from .reference_screen import DEON_VARIANCES, DEON_WEIGHTS, display, scatter_skin  # noqa: F401
 from .scene import Camera, Scene
@@ -150,6 +153,8 @@ def render_reference(scene: Scene, width: int, height: int, camera: Camera | Non
     scale = max(t.scale() for t in (tris, glass) if t is not None) if (tris or glass) else 1.0
     if tris is not None:
         caster = _caster(tris.v0, tris.e1, tris.e2, scale)
+        if tris.cut_out:   # holes let primary and shadow rays through
+            caster = CutoutCaster(caster, tris.holes)
         k, t, u, v = caster.first_hit(origins, dirs, camera.near, camera.far)
         hit = np.flatnonzero(k >= 0)
         surface = Surface.at(tris, k[hit], u[hit], v[hit], origins[hit] + t[hit, None] * dirs[hit],

@@ -10,8 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import model
-from .model import SRGB_DECODE_KNEE, SRGB_GAMMA, SRGB_OFFSET, SRGB_SCALE, SRGB_SLOPE
+from . import model, reference_materials
 from .reference_rays import BATCH, Caster
 from .scene import Light, Material, Scene
 
@@ -30,6 +29,11 @@ class Triangles:
     material: np.ndarray    # (T,) index into materials
     materials: list[Material]
     instance: np.ndarray    # (T,) the MeshInstance id
+    # (T, 3, 3) corner tangents and bitangents (normal matrix applied) of normal-mapped
+    # parts with texcoords, None where no part is; `mapped` (T,) says which triangles.
+    tangents: np.ndarray | None = None
+    bitangents: np.ndarray | None = None
+    mapped: np.ndarray | None = None
 
     @classmethod
     def of(cls, scene: Scene, blended: bool = False) -> Triangles | None:
@@ -50,15 +54,45 @@ class Triangles:
                 colors = (np.ones((len(idx), 3, 3)) if g.colors is None
                           else g.colors.astype(np.float64)[idx])
                 facing = np.full(len(idx), -1.0 if np.linalg.det(m[:3, :3]) < 0 else 1.0)
+                frames = (g.tangent_frames() if material.normal_map is not None
+                          and material.kind != "transparent" else None)
+                if frames is None:
+                    tangents = bitangents = np.zeros((len(idx), 3, 3))
+                else:   # as the geometry pass: all three axes by the normal matrix
+                    t = frames[:, :3].astype(np.float64)
+                    b = np.cross(g.normals.astype(np.float64), t) * frames[:, 3:4]
+                    tangents = (t @ np.linalg.inv(m[:3, :3]))[idx]
+                    bitangents = (b @ np.linalg.inv(m[:3, :3]))[idx]
                 rows.append((corners, normals, texcoords, colors, facing,
-                             np.full(len(idx), len(materials)), np.full(len(idx), instance.id)))
+                             np.full(len(idx), len(materials)), np.full(len(idx), instance.id),
+                             tangents, bitangents, np.full(len(idx), frames is not None)))
                 materials.append(material)
         if not rows:
             return None
-        corners, normals, texcoords, colors, facing, index, ids = (np.concatenate(c)
-                                                                   for c in zip(*rows))
+        (corners, normals, texcoords, colors, facing, index, ids, tangents, bitangents,
+         mapped) = (np.concatenate(c) for c in zip(*rows))
+        if not mapped.any():
+            tangents = bitangents = mapped = None
         return cls(corners[:, 0], corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0],
-                   normals, texcoords, colors, facing, index, materials, ids.astype(np.int32))
+                   normals, texcoords, colors, facing, index, materials, ids.astype(np.int32),
+                   tangents, bitangents, mapped)
+
+    def holes(self, k: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Which hits (triangle k at barycentrics u, v) fall in a cut-out's hole."""
+        out = np.zeros(len(k), bool)
+        w = np.stack([1.0 - u - v, u, v], axis=1)[:, :, None]
+        for i, material in enumerate(self.materials):
+            if material.alpha_cutoff is None or material.kind == "transparent":
+                continue
+            sel = np.flatnonzero(self.material[k] == i)
+            if len(sel):
+                uv = (self.texcoords[k[sel]] * w[sel]).sum(axis=1)
+                out[sel] = reference_materials.holes(material, uv)
+        return out
+
+    @property
+    def cut_out(self) -> bool:
+        return any(m.alpha_cutoff is not None and m.kind != "transparent" for m in self.materials)
 
     def scale(self) -> float:
         """The bounding-box diagonal of all triangles."""
@@ -88,27 +122,14 @@ class Lights:
 
 # --------------------------------------------------------------------------- shading
 
-
-def srgb_decode(c: np.ndarray) -> np.ndarray:
-    """sRGB-encoded to linear, as GL decodes an sRGB texture's texels."""
-    return np.where(c <= SRGB_DECODE_KNEE, c / SRGB_SLOPE, ((c + SRGB_OFFSET) / SRGB_SCALE) ** SRGB_GAMMA)
+# The texture sampler and sRGB decoding of the reference (rawk.reference_materials).
+srgb_decode, sample = reference_materials.srgb_decode, reference_materials.sample
 
 
 def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
     """Bilinear, repeat-wrapped, linear RGB at uv (v = 0 at the image's bottom row); texels
     are decoded from sRGB before filtering, as GL does for an sRGB texture."""
-    h, w = texture.shape[:2]
-    x = uv[:, 0] * w - 0.5
-    y = (1.0 - uv[:, 1]) * h - 0.5          # image rows run top-first
-    x0, y0 = np.floor(x), np.floor(y)
-    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
-    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
-
-    def texel(dy: int, dx: int) -> np.ndarray:
-        return srgb_decode(texture[(y0 + dy) % h, (x0 + dx) % w, :3] / 255.0)
-
-    return ((texel(0, 0) * (1 - fx) + texel(0, 1) * fx) * (1 - fy)
-            + (texel(1, 0) * (1 - fx) + texel(1, 1) * fx) * fy)
+    return sample(texture, uv)[:, :3]
 
 
 @dataclass(frozen=True)
@@ -122,6 +143,8 @@ class Surface:
     albedo: np.ndarray      # (P, 3)
     specular: np.ndarray    # (P, 3)
     power: np.ndarray       # (P,)
+    emission: np.ndarray    # (P, 3) emitted radiance
+    occlusion: np.ndarray   # (P,) ambient occlusion factor
 
     @classmethod
     def at(cls, tris: Triangles, k: np.ndarray, u: np.ndarray, v: np.ndarray,
@@ -140,23 +163,26 @@ class Surface:
         # Opposite corner normals can interpolate to zero: use the face normal there.
         with np.errstate(invalid="ignore", divide="ignore"):
             n = np.where(length > 1e-12, n / length, face)
-        # Two-sided, like the G-buffer: seen from its back, a surface shows its back.
-        n *= np.where(np.einsum("ij,ij->i", face, views) < 0, -1.0, 1.0)[:, None]
 
-        albedo = (tris.colors[k] * w).sum(axis=1)
-        specular = np.empty_like(albedo)
-        power = np.empty(len(k))
+        colors = (tris.colors[k] * w).sum(axis=1)
+        albedo, specular = np.empty_like(colors), np.empty_like(colors)
+        power, emission, occlusion = np.empty(len(k)), np.zeros_like(colors), np.ones(len(k))
         index = tris.material[k]
         for i, material in enumerate(tris.materials):
-            sel = index == i
-            if not sel.any():
+            sel = np.flatnonzero(index == i)
+            if not len(sel):
                 continue
-            albedo[sel] *= material.albedo
-            if material.texture is not None:
-                albedo[sel] *= sample_texture(material.texture, (tris.texcoords[k[sel]] * w[sel]).sum(1))
-            specular[sel] = material.specular_rgb
-            power[sel] = material.specular_power
-        return cls(points, n, views, eye_distance, albedo, specular, power)
+            frame = None, None
+            if tris.mapped is not None and tris.mapped[k[sel]].all():
+                frame = ((tris.tangents[k[sel]] * w[sel]).sum(axis=1),
+                         (tris.bitangents[k[sel]] * w[sel]).sum(axis=1))
+            terms = reference_materials.shading(material, (tris.texcoords[k[sel]] * w[sel]).sum(1),
+                                                colors[sel], n[sel], *frame)
+            albedo[sel], specular[sel], power[sel] = terms["albedo"], terms["specular"], terms["power"]
+            emission[sel], occlusion[sel], n[sel] = terms["emission"], terms["occlusion"], terms["normal"]
+        # Two-sided, like the G-buffer: seen from its back, a surface shows its back.
+        n *= np.where(np.einsum("ij,ij->i", face, views) < 0, -1.0, 1.0)[:, None]
+        return cls(points, n, views, eye_distance, albedo, specular, power, emission, occlusion)
 
     def subset(self, sel: np.ndarray) -> Surface:
         return Surface(*(getattr(self, f.name)[sel] for f in dataclasses.fields(self)))
@@ -229,4 +255,5 @@ def shade(scene: Scene, s: Surface, tiles: np.ndarray, caster: Caster,
             light_diffuse[sel], light_specular[sel] = light_sums(s.subset(sel), lights, caster,
                                                                  offset)
     diffuse = light_diffuse * s.albedo
-    return np.asarray(scene.ambient) * s.albedo + diffuse + light_specular * s.specular, diffuse
+    ambient = np.asarray(scene.ambient) * s.albedo * s.occlusion[:, None] + s.emission
+    return ambient + diffuse + light_specular * s.specular, diffuse

@@ -154,3 +154,35 @@ class NoCaster:
 
     def first_hit(self, origins, dirs, t_min, t_max):
         return empty_hits(len(origins))
+
+
+class CutoutCaster:
+    """First hits of ``inner`` that are not holes: a hit where ``hole(k, u, v)`` is true (a
+    cut-out material's alpha below its cut-off) is stepped past, a millionth of its ray
+    parameter beyond (past Embree's float32 rounding), and the ray cast on from there, up to
+    PEEL times (a ray still in holes then hits nothing)."""
+
+    PEEL = 64
+
+    def __init__(self, inner: Caster, hole):
+        self.inner, self.hole = inner, hole
+
+    def first_hit(self, origins, dirs, t_min, t_max):
+        n = len(origins)
+        t_min = np.array(np.broadcast_to(t_min, (n,)), np.float64)
+        t_max = np.broadcast_to(t_max, (n,))
+        out = empty_hits(n)
+        todo = np.arange(n)
+        for _ in range(self.PEEL):
+            if not len(todo):
+                break
+            k, t, u, v = self.inner.first_hit(origins[todo], dirs[todo], t_min[todo], t_max[todo])
+            hole = np.zeros(len(todo), bool)
+            hit = np.flatnonzero(k >= 0)
+            hole[hit] = self.hole(k[hit], u[hit], v[hit])
+            kept = ~hole
+            for array, value in zip(out, (k, t, u, v)):
+                array[todo[kept]] = value[kept]
+            todo = todo[hole]
+            t_min[todo] = np.maximum(t[hole] * (1.0 + 1e-6), np.nextafter(t[hole], np.inf))
+        return out
