@@ -16,15 +16,15 @@ from pathlib import Path
 import numpy as np
 import trimesh
 from trimesh.visual.color import ColorVisuals
-from trimesh.visual.material import PBRMaterial, SimpleMaterial
 from trimesh.visual.texture import TextureVisuals
 
 from rawk.errors import SceneError
+from rawk.file_materials import FileMaterials, gltf_source
 from rawk.geometry import EmptyMesh, Geometry, vertex_normals
 from rawk.mesh_checks import precheck
 from rawk.primitives import PRIMITIVES, primitive
 from rawk.scene.material import Material
-from rawk.scene.values import Invalid, matrix4, texture
+from rawk.scene.values import Invalid, matrix4
 
 __all__ = [
     "MAX_FILE_BYTES",
@@ -74,16 +74,6 @@ def _srgb_to_linear(c: np.ndarray) -> np.ndarray:
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
 
 
-def _is_placeholder(material: SimpleMaterial) -> bool:
-    """trimesh invents a material (a tiny uniform grey image read from no file) for files
-    with texture coordinates but none of their own; that is "no material", not a texture."""
-    image = material.image
-    if image is None or "file_path" in getattr(image, "info", {}):
-        return False
-    pixels = np.asarray(image).reshape(image.size[0] * image.size[1], -1)
-    return len(pixels) <= 4 and len(np.unique(pixels, axis=0)) == 1
-
-
 class _Resolver(trimesh.resolvers.FilePathResolver):
     """Finds files an MTL or glTF names with Windows separators (``map_Kd .\\tex.jpg``)."""
 
@@ -111,36 +101,23 @@ def _file_normals(mesh: trimesh.Trimesh) -> np.ndarray | None:
     return np.asarray(mesh.vertex_normals)
 
 
-def _convert(mesh: trimesh.Trimesh, name: str, srgb_colors: bool) -> tuple[Geometry, dict]:
+def _convert(mesh: trimesh.Trimesh, name: str, srgb_colors: bool,
+             materials: FileMaterials) -> tuple[Geometry, dict]:
     """A trimesh mesh's arrays and material, as a Geometry and Material kwargs."""
     positions, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
     normals = _file_normals(mesh)
-    texcoords = vertex_colors = None
+    texcoords = vertex_colors = tangents = None
     material: dict = {"albedo": _GREY, "name": ""}
     visual = mesh.visual
     if isinstance(visual, TextureVisuals):
-        source, image = visual.material, None
         uv = visual.uv
         if uv is not None and len(uv) == len(positions):
             texcoords = uv
-        if isinstance(source, PBRMaterial):
-            # glTF's default baseColorFactor is white
-            factor = np.full(4, 255) if source.baseColorFactor is None else source.baseColorFactor
-            material["albedo"] = tuple(np.asarray(factor[:3]) / 255.0)
-            if source.alphaMode == "BLEND":
-                material.update(kind="transparent", opacity=float(factor[3]) / 255.0)
-            image = source.baseColorTexture
-        elif isinstance(source, SimpleMaterial) and not _is_placeholder(source):
-            material["albedo"] = tuple(np.asarray(source.diffuse[:3]) / 255.0)
-            image = source.image
-        if source is not None and isinstance(getattr(source, "name", None), str):
-            material["name"] = source.name
-        if image is not None and texcoords is not None:
-            try:  # trimesh decodes images lazily: a broken one fails only here
-                material["texture"] = texture(image)
-            except (Invalid, OSError, ValueError) as e:
-                raise SceneError(f"mesh '{name}': its texture cannot be decoded ({e})") from None
+        material = materials.kwargs(visual.material, name, texcoords is not None)
         vertex_colors = visual.vertex_attributes.get("color")
+        tangents = mesh.vertex_attributes.get("_TANGENT")   # a glTF file's (file_materials)
+        if tangents is not None and np.shape(tangents) != (len(positions), 4):
+            tangents = None
     elif isinstance(visual, ColorVisuals) and visual.kind == "vertex":
         vertex_colors = visual.vertex_colors
     elif isinstance(visual, ColorVisuals) and visual.kind == "face":
@@ -157,11 +134,11 @@ def _convert(mesh: trimesh.Trimesh, name: str, srgb_colors: bool) -> tuple[Geome
         if srgb_colors:
             colors = _srgb_to_linear(colors)
     geometry = Geometry.from_arrays(positions, faces, normals=normals, texcoords=texcoords,
-                                    colors=colors, name=name)
+                                    colors=colors, name=name, tangents=tangents)
     return geometry, material
 
 
-def _entries(obj, srgb_colors: bool) -> list[_Entry]:
+def _entries(obj, srgb_colors: bool, materials: FileMaterials) -> list[_Entry]:
     """Parts of a trimesh Trimesh or Scene (node transforms composed by trimesh)."""
     if isinstance(obj, trimesh.Trimesh):
         nodes = [(np.eye(4), "mesh", obj)]
@@ -186,7 +163,7 @@ def _entries(obj, srgb_colors: bool) -> list[_Entry]:
             continue  # points, lines or empty: nothing to shade
         if id(mesh) not in converted:
             try:
-                converted[id(mesh)] = _convert(mesh, str(key), srgb_colors)
+                converted[id(mesh)] = _convert(mesh, str(key), srgb_colors, materials)
             except EmptyMesh:
                 converted[id(mesh)] = None  # one degenerate part must not reject a whole file
         if converted[id(mesh)] is not None:
@@ -205,7 +182,7 @@ def _parts(entries: list[_Entry]) -> list[Part]:
 def parts_from_trimesh(obj: trimesh.Trimesh | trimesh.Scene) -> list[Part]:
     """Parts of an in-memory trimesh object (its vertex colours taken as sRGB display colours)."""
     try:
-        return _parts(_entries(obj, srgb_colors=True))
+        return _parts(_entries(obj, srgb_colors=True, materials=FileMaterials()))
     except SceneError as e:
         raise SceneError(f"{type(obj).__name__}: {e}") from None
 
@@ -245,9 +222,17 @@ def load_mesh_file(path: str | Path) -> list[Part]:
     try:
         precheck(path, ext, MAX_TRIANGLES)
         try:
-            loaded = trimesh.load(str(path), force="scene", process=False, resolver=_Resolver(str(path)))
+            resolver = _Resolver(str(path))
+            if ext in (".glb", ".gltf"):   # its JSON too: what trimesh does not keep of it
+                source, tree = gltf_source(path, ext)
+                loaded = trimesh.load(source, file_type=ext[1:], force="scene", process=False,
+                                      resolver=resolver)
+            else:
+                tree = None
+                loaded = trimesh.load(str(path), force="scene", process=False, resolver=resolver)
             # glTF stores linear vertex colours; PLY and OBJ store display (sRGB) colours.
-            entries = _entries(loaded, srgb_colors=ext not in (".glb", ".gltf"))
+            entries = _entries(loaded, srgb_colors=ext not in (".glb", ".gltf"),
+                               materials=FileMaterials(path, tree, resolver))
         except SceneError:
             raise
         except Exception as e:  # trimesh raises anything from KeyError to MemoryError

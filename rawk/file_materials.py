@@ -1,0 +1,295 @@
+"""The materials model files bring, as :class:`rawk.Material` keyword arguments.
+
+glTF 2.0: the core metallic-roughness material (base colour factor and texture, metallic and
+roughness factors and their texture), ``normalTexture`` with its ``scale``,
+``occlusionTexture`` with its ``strength``, ``emissiveFactor`` and ``emissiveTexture`` (with
+``KHR_materials_emissive_strength``), ``alphaMode`` (``BLEND``: transparent, ``MASK``: a
+cut-out at ``alphaCutoff``), ``doubleSided`` and ``KHR_texture_transform``; the values are
+read from the file's JSON (trimesh keeps neither the texture infos' scale, strength,
+texCoord and extensions nor the TANGENT attribute), the images from trimesh's decoding.
+Every texture is read through TEXCOORD_0 (the only set trimesh loads): a texture info that
+names another set gets one warning naming the file. Samplers are not read (textures repeat).
+
+OBJ/MTL (what trimesh's MTL reader keeps): ``Kd``/``map_Kd`` as before, ``Ks`` the specular
+colour, ``Ns`` the specular power, ``map_Ks`` a specular colour map, ``norm`` a tangent-space
+normal map, ``map_Bump``/``bump`` a normal map when it is colour or else a height map made
+into one (``-bm`` its factor), ``d`` (or 1 - ``Tr``) below 1 a transparent material with that
+opacity. Texture options other than ``-bm`` are ignored.
+"""
+from __future__ import annotations
+
+import io
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+from trimesh.visual.material import PBRMaterial, SimpleMaterial
+
+from .errors import RawkWarning, SceneError
+from .scene.values import Invalid, texture
+
+__all__ = ["FileMaterials", "gltf_source"]
+
+_TAG = "\x1frawk-material:"    # appended to each glTF material's name: its index in the JSON
+_GREY = (0.5, 0.5, 0.5)
+
+
+def _chunks(data: bytes) -> tuple[dict, bytes]:
+    """A GLB's JSON and the bytes of its chunks after the JSON one."""
+    length = int.from_bytes(data[12:16], "little")
+    return json.loads(data[20:20 + length]), data[20 + length:]
+
+
+def gltf_source(path: Path, ext: str) -> tuple[io.BytesIO, dict]:
+    """The glTF file as trimesh should read it, and its JSON: each material's name gets its
+    index appended (so a part's material is found in the JSON) and each primitive's TANGENT
+    becomes _TANGENT (a custom attribute, which trimesh keeps)."""
+    data = path.read_bytes()
+    tree, rest = _chunks(data) if ext == ".glb" else (json.loads(data), b"")
+    edited = json.loads(json.dumps(tree))
+    for i, material in enumerate(edited.get("materials") or []):
+        if isinstance(material, dict):
+            material["name"] = f"{material.get('name', '')}{_TAG}{i}"
+    for mesh in edited.get("meshes") or []:
+        for prim in mesh.get("primitives", []) if isinstance(mesh, dict) else []:
+            attributes = prim.get("attributes") if isinstance(prim, dict) else None
+            if isinstance(attributes, dict) and "TANGENT" in attributes:
+                attributes["_TANGENT"] = attributes.pop("TANGENT")
+    text = json.dumps(edited).encode()
+    if ext != ".glb":
+        return io.BytesIO(text), tree
+    text += b" " * (-len(text) % 4)
+    body = len(text).to_bytes(4, "little") + b"JSON" + text + rest
+    return io.BytesIO(b"glTF" + (2).to_bytes(4, "little") + (12 + len(body)).to_bytes(4, "little")
+                      + body), tree
+
+
+def _texture_transform(info: dict) -> tuple | None:
+    """KHR_texture_transform of a texture info as rawk's 2x3 uv matrix (v up), or None.
+
+    In glTF's uv space (v down) uv' = R S uv + offset, R turning the image clockwise on
+    screen by ``rotation`` ([[c, s], [-s, c]], as TextureTransformTest's markers show); in
+    rawk's (v up) that is F (R S uv + offset) with F: v -> 1 - v on both sides."""
+    ext = (info.get("extensions") or {}).get("KHR_texture_transform")
+    if not isinstance(ext, dict):
+        return None
+    (ox, oy), rotation = ext.get("offset", (0.0, 0.0)), float(ext.get("rotation", 0.0))
+    sx, sy = ext.get("scale", (1.0, 1.0))
+    c, s = math.cos(rotation), math.sin(rotation)
+    gltf = np.array([[c * sx, s * sy, ox], [-s * sx, c * sy, oy], [0.0, 0.0, 1.0]])
+    flip = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, 1.0]])
+    return tuple((flip @ gltf @ flip)[:2].reshape(-1))
+
+
+class FileMaterials:
+    """Material kwargs of one model file's (or in-memory object's) trimesh materials; images
+    used by several materials become one texture array."""
+
+    def __init__(self, path: Path | None = None, tree: dict | None = None, resolver=None):
+        self.path, self.tree, self.resolver = path, tree, resolver
+        self._images: dict[int, tuple[object, np.ndarray]] = {}
+        self._warned = False
+
+    def _warn(self, what: str) -> None:
+        if not self._warned:
+            self._warned = True
+            warnings.warn(f"{self.path}: {what}", RawkWarning, stacklevel=4)
+
+    def _array(self, image, what: str, name: str) -> np.ndarray:
+        entry = self._images.get(id(image))
+        if entry is None:
+            try:  # trimesh decodes images lazily: a broken one fails only here
+                entry = (image, texture(image))
+            except (Invalid, OSError, ValueError) as e:
+                raise SceneError(f"mesh '{name}': its {what} cannot be decoded ({e})") from None
+            self._images[id(image)] = entry
+        return entry[1]
+
+    def kwargs(self, source, name: str, textured: bool) -> dict:
+        """Material kwargs of a trimesh material (None: the default grey). Maps only with
+        texcoords (``textured``)."""
+        out: dict = {"albedo": _GREY, "name": ""}
+        if isinstance(source, PBRMaterial):
+            out.update(self._pbr(source, name, textured))
+        elif isinstance(source, SimpleMaterial) and not _is_placeholder(source):
+            out.update(self._mtl(source, name, textured))
+        elif source is not None and isinstance(getattr(source, "name", None), str):
+            out["name"] = source.name
+        return out
+
+    # -- glTF -----------------------------------------------------------------------------
+    def _pbr(self, source: PBRMaterial, name: str, textured: bool) -> dict:
+        label = source.name if isinstance(source.name, str) else ""
+        spec = None
+        if _TAG in label:
+            label, index = label.rsplit(_TAG, 1)
+            spec = (self.tree.get("materials") or [])[int(index)]
+        if spec is None or "KHR_materials_pbrSpecularGlossiness" in (spec.get("extensions") or {}):
+            spec = _from_trimesh(source)   # converted by trimesh, or an in-memory material
+        pbr = spec.get("pbrMetallicRoughness") or {}
+        factor = [float(x) for x in pbr.get("baseColorFactor", (1.0, 1.0, 1.0, 1.0))]
+        out = {"name": label, "albedo": tuple(min(max(x, 0.0), 1e3) for x in factor[:3]),
+               "metallic": _unit(pbr.get("metallicFactor", 1.0)),
+               "roughness": _unit(pbr.get("roughnessFactor", 1.0)),
+               "double_sided": bool(spec.get("doubleSided", False))}
+        mode = spec.get("alphaMode", "OPAQUE")
+        if mode == "BLEND":
+            out.update(kind="transparent", opacity=_unit(factor[3]))
+        elif mode == "MASK":
+            out.update(alpha_cutoff=_unit(spec.get("alphaCutoff", 0.5)), opacity=_unit(factor[3]))
+        emissive = [float(x) for x in spec.get("emissiveFactor", (0.0, 0.0, 0.0))]
+        strength = ((spec.get("extensions") or {}).get("KHR_materials_emissive_strength") or {})
+        scale = float(strength.get("emissiveStrength", 1.0))
+        out["emissive"] = tuple(min(max(x * scale, 0.0), 1e4) for x in emissive)
+        maps = {"texture": ("baseColorTexture", pbr.get("baseColorTexture")),
+                "metallic_roughness_map": ("metallicRoughnessTexture",
+                                           pbr.get("metallicRoughnessTexture")),
+                "normal_map": ("normalTexture", spec.get("normalTexture")),
+                "occlusion_map": ("occlusionTexture", spec.get("occlusionTexture")),
+                "emissive_map": ("emissiveTexture", spec.get("emissiveTexture"))}
+        transforms = {}
+        for key, (attr, info) in maps.items():
+            image = getattr(source, attr, None)
+            if image is None or not textured:
+                continue
+            what = "texture" if key == "texture" else attr
+            out[key] = self._array(image, what, name)
+            info = info if isinstance(info, dict) else {}
+            transform = _texture_transform(info)
+            ext = (info.get("extensions") or {}).get("KHR_texture_transform") or {}
+            if int(ext.get("texCoord", info.get("texCoord", 0))) != 0:
+                self._warn(f"material '{label}' reads its {attr} through a texture coordinate "
+                           "set other than TEXCOORD_0; rawk reads every texture through "
+                           "TEXCOORD_0 (the only set it loads)")
+            if transform is not None:
+                transforms[key] = transform
+            if key == "normal_map":
+                out["normal_scale"] = float(info.get("scale", 1.0))
+            if key == "occlusion_map":
+                out["occlusion_strength"] = _unit(info.get("strength", 1.0))
+        if transforms:
+            out["uv_transforms"] = transforms
+        return out
+
+    # -- OBJ/MTL --------------------------------------------------------------------------
+    def _mtl(self, source: SimpleMaterial, name: str, textured: bool) -> dict:
+        out = {"albedo": tuple(np.asarray(source.diffuse[:3]) / 255.0)}
+        if isinstance(source.name, str):
+            out["name"] = source.name
+        if source.image is not None and textured:
+            out["texture"] = self._array(source.image, "texture", name)
+        extra = {k.lower(): v for k, v in (getattr(source, "kwargs", None) or {}).items()}
+        if "ks" in extra:
+            ks = np.broadcast_to(np.asarray(extra["ks"], np.float64).reshape(-1)[:3], 3)
+            out["specular"] = tuple(float(min(max(x, 0.0), 1e3)) for x in ks)
+        if "ns" in extra:
+            out["specular_power"] = float(min(max(float(np.ravel(extra["ns"])[0]), 0.0), 1e6))
+        opacity = _number(extra.get("d"))
+        if opacity is None and _number(extra.get("tr")) is not None:
+            opacity = 1.0 - _number(extra["tr"])
+        if opacity is not None and opacity < 1.0:
+            out.update(kind="transparent", opacity=_unit(opacity))
+        if textured:
+            specular = self._mtl_image(extra.get("map_ks"), name)
+            if specular is not None:
+                out["specular_map"] = specular[0]
+            normal = self._mtl_image(extra.get("norm"), name)
+            if normal is not None:
+                out["normal_map"] = normal[0]
+            else:
+                bump = self._mtl_image(extra.get("map_bump", extra.get("bump")), name)
+                if bump is not None:
+                    image, factor = bump
+                    out["normal_map"] = _height_to_normals(image, factor) if _grey(image) else image
+        return out
+
+    def _mtl_image(self, tokens, name: str) -> tuple[np.ndarray, float] | None:
+        """An MTL map statement's image (read through the file's resolver) and its -bm."""
+        if not tokens or self.resolver is None:
+            return None
+        tokens, factor, file = list(tokens), 1.0, []
+        counts = {"-bm": 1, "-blendu": 1, "-blendv": 1, "-boost": 1, "-cc": 1, "-clamp": 1,
+                  "-imfchan": 1, "-texres": 1, "-type": 1, "-mm": 2, "-o": 3, "-s": 3, "-t": 3}
+        i = 0
+        while i < len(tokens):
+            word = tokens[i]
+            if word.lower() in counts:
+                args = [t for t in tokens[i + 1:i + 1 + counts[word.lower()]]
+                        if _number(t) is not None] or tokens[i + 1:i + 2]
+                if word.lower() == "-bm" and args and _number(args[0]) is not None:
+                    factor = _number(args[0])
+                i += 1 + len(args)
+            else:
+                file.append(word)
+                i += 1
+        rel = " ".join(file)
+        try:
+            with Image.open(io.BytesIO(self.resolver.get(rel))) as image:
+                return texture(image.convert("RGBA")), factor
+        except Exception as e:   # a missing or unreadable map: the material without it
+            warnings.warn(f"{self.path}: material map '{rel}' of mesh '{name}' cannot be read "
+                          f"({type(e).__name__}); rendered without it", RawkWarning, stacklevel=5)
+            return None
+
+
+def _from_trimesh(source: PBRMaterial) -> dict:
+    """A glTF material spec from trimesh's PBRMaterial (no JSON: in memory, or converted)."""
+    pbr: dict = {}
+    if source.baseColorFactor is not None:
+        pbr["baseColorFactor"] = (np.asarray(source.baseColorFactor, np.float64) / 255.0).tolist()
+    for key in ("metallicFactor", "roughnessFactor"):
+        if getattr(source, key, None) is not None:
+            pbr[key] = float(getattr(source, key))
+    spec: dict = {"pbrMetallicRoughness": pbr, "doubleSided": bool(source.doubleSided)}
+    if source.alphaMode is not None:
+        spec["alphaMode"] = source.alphaMode
+    if source.alphaCutoff is not None:
+        spec["alphaCutoff"] = float(source.alphaCutoff)
+    if source.emissiveFactor is not None:
+        spec["emissiveFactor"] = np.asarray(source.emissiveFactor, np.float64).reshape(3).tolist()
+    return spec
+
+
+def _number(value) -> float | None:
+    if isinstance(value, (list, tuple)) and value:
+        value = value[0]
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _unit(value) -> float:
+    x = _number(value)
+    return 0.0 if x is None else min(max(x, 0.0), 1.0)
+
+
+def _grey(image: np.ndarray) -> bool:
+    return bool((image[:, :, 0] == image[:, :, 1]).all() and (image[:, :, 1] == image[:, :, 2]).all())
+
+
+def _height_to_normals(height: np.ndarray, factor: float) -> np.ndarray:
+    """A tangent-space normal map of a height map (red channel, 0-1, times ``factor``):
+    n = normalize(-dh/dx, -dh/dy, 1), central differences per texel (x right, y up the
+    image), repeat-wrapped."""
+    h = height[:, :, 0].astype(np.float64) / 255.0 * factor
+    dx = (np.roll(h, -1, axis=1) - np.roll(h, 1, axis=1)) / 2.0
+    dy = (np.roll(h, 1, axis=0) - np.roll(h, -1, axis=0)) / 2.0     # row 0 is the top
+    n = np.stack([-dx, -dy, np.ones_like(h)], axis=2)
+    n /= np.linalg.norm(n, axis=2, keepdims=True)
+    rgba = np.concatenate([np.round((n + 1.0) * 127.5), np.full(h.shape + (1,), 255.0)], axis=2)
+    return texture(np.clip(rgba, 0, 255).astype(np.uint8))
+
+
+def _is_placeholder(material: SimpleMaterial) -> bool:
+    """trimesh invents a material (a tiny uniform grey image read from no file) for files
+    with texture coordinates but none of their own; that is "no material", not a texture."""
+    image = material.image
+    if image is None or "file_path" in getattr(image, "info", {}):
+        return False
+    pixels = np.asarray(image).reshape(image.size[0] * image.size[1], -1)
+    return len(pixels) <= 4 and len(np.unique(pixels, axis=0)) == 1
