@@ -196,7 +196,9 @@ class GeometryStage(Stage):
                 io.uniforms(prog, u_proj=view.proj, s_texture=0, u_viewport=(view.width, view.height),
                             **view.view_uniforms())
                 materials[prog.glo] = None
-            if batch.mesh.closed and outside[batch.first:batch.first + batch.count].all():
+            # A cut-out's holes show its back faces: never culled.
+            holed = surface is not None and surface.alpha_cutoff is not None
+            if batch.mesh.closed and not holed and outside[batch.first:batch.first + batch.count].all():
                 ctx.enable(moderngl.CULL_FACE)
                 # A mirrored instance's outside faces reach the screen clockwise: GL's
                 # "back" faces. Culling its "front" keeps gl_FrontFacing's meaning intact.
