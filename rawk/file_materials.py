@@ -67,17 +67,30 @@ def gltf_source(path: Path, ext: str) -> tuple[io.BytesIO, dict]:
                       + body), tree
 
 
+def _dict(value) -> dict:
+    """A JSON object, or {} for anything else (a malformed file's value is ignored)."""
+    return value if isinstance(value, dict) else {}
+
+
+def _floats(value, default: tuple) -> list[float]:
+    """A JSON list of len(default) finite numbers, or ``default``."""
+    if not isinstance(value, list) or len(value) != len(default):
+        return list(default)
+    numbers = [_number(x) for x in value]
+    return list(default) if None in numbers else numbers
+
+
 def _texture_transform(info: dict) -> tuple | None:
     """KHR_texture_transform of a texture info as rawk's 2x3 uv matrix (v up), or None.
 
     In glTF's uv space (v down) uv' = R S uv + offset, R turning the image clockwise on
     screen by ``rotation`` ([[c, s], [-s, c]], as TextureTransformTest's markers show); in
     rawk's (v up) that is F (R S uv + offset) with F: v -> 1 - v on both sides."""
-    ext = (info.get("extensions") or {}).get("KHR_texture_transform")
+    ext = _dict(info.get("extensions")).get("KHR_texture_transform")
     if not isinstance(ext, dict):
         return None
-    (ox, oy), rotation = ext.get("offset", (0.0, 0.0)), float(ext.get("rotation", 0.0))
-    sx, sy = ext.get("scale", (1.0, 1.0))
+    (ox, oy), (sx, sy) = _floats(ext.get("offset"), (0.0, 0.0)), _floats(ext.get("scale"), (1.0, 1.0))
+    rotation = _number(ext.get("rotation")) or 0.0
     c, s = math.cos(rotation), math.sin(rotation)
     gltf = np.array([[c * sx, s * sy, ox], [-s * sx, c * sy, oy], [0.0, 0.0, 1.0]])
     flip = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 1.0], [0.0, 0.0, 1.0]])
@@ -127,23 +140,26 @@ class FileMaterials:
         if _TAG in label:
             label, index = label.rsplit(_TAG, 1)
             spec = (self.tree.get("materials") or [])[int(index)]
-        if spec is None or "KHR_materials_pbrSpecularGlossiness" in (spec.get("extensions") or {}):
+        spec = _dict(spec)
+        if not spec or "KHR_materials_pbrSpecularGlossiness" in _dict(spec.get("extensions")):
             spec = _from_trimesh(source)   # converted by trimesh, or an in-memory material
-        pbr = spec.get("pbrMetallicRoughness") or {}
-        factor = [float(x) for x in pbr.get("baseColorFactor", (1.0, 1.0, 1.0, 1.0))]
+        pbr = _dict(spec.get("pbrMetallicRoughness"))
+        factor = _floats(pbr.get("baseColorFactor"), (1.0, 1.0, 1.0, 1.0))
         out = {"name": label, "albedo": tuple(min(max(x, 0.0), 1e3) for x in factor[:3]),
                "metallic": _unit(pbr.get("metallicFactor", 1.0)),
                "roughness": _unit(pbr.get("roughnessFactor", 1.0)),
-               "double_sided": bool(spec.get("doubleSided", False))}
+               "double_sided": spec.get("doubleSided") is True}
         mode = spec.get("alphaMode", "OPAQUE")
         if mode == "BLEND":
             out.update(kind="transparent", opacity=_unit(factor[3]))
         elif mode == "MASK":
-            out.update(alpha_cutoff=_unit(spec.get("alphaCutoff", 0.5)), opacity=_unit(factor[3]))
-        emissive = [float(x) for x in spec.get("emissiveFactor", (0.0, 0.0, 0.0))]
-        strength = ((spec.get("extensions") or {}).get("KHR_materials_emissive_strength") or {})
-        scale = float(strength.get("emissiveStrength", 1.0))
-        out["emissive"] = tuple(min(max(x * scale, 0.0), 1e4) for x in emissive)
+            cutoff = _number(spec.get("alphaCutoff"))
+            out.update(alpha_cutoff=_unit(0.5 if cutoff is None else cutoff), opacity=_unit(factor[3]))
+        strength = _number(_dict(_dict(spec.get("extensions")).get("KHR_materials_emissive_strength"))
+                           .get("emissiveStrength"))
+        scale = 1.0 if strength is None else strength
+        out["emissive"] = tuple(min(max(x * scale, 0.0), 1e4)
+                                for x in _floats(spec.get("emissiveFactor"), (0.0, 0.0, 0.0)))
         maps = {"texture": ("baseColorTexture", pbr.get("baseColorTexture")),
                 "metallic_roughness_map": ("metallicRoughnessTexture",
                                            pbr.get("metallicRoughnessTexture")),
@@ -157,17 +173,18 @@ class FileMaterials:
                 continue
             what = "texture" if key == "texture" else attr
             out[key] = self._array(image, what, name)
-            info = info if isinstance(info, dict) else {}
+            info = _dict(info)
             transform = _texture_transform(info)
-            ext = (info.get("extensions") or {}).get("KHR_texture_transform") or {}
-            if int(ext.get("texCoord", info.get("texCoord", 0))) != 0:
+            ext = _dict(_dict(info.get("extensions")).get("KHR_texture_transform"))
+            if _number(ext.get("texCoord", info.get("texCoord", 0))) not in (None, 0.0):
                 self._warn(f"material '{label}' reads its {attr} through a texture coordinate "
                            "set other than TEXCOORD_0; rawk reads every texture through "
                            "TEXCOORD_0 (the only set it loads)")
             if transform is not None:
                 transforms[key] = transform
             if key == "normal_map":
-                out["normal_scale"] = float(info.get("scale", 1.0))
+                scale = _number(info.get("scale"))
+                out["normal_scale"] = 1.0 if scale is None else max(min(scale, 1e6), -1e6)
             if key == "occlusion_map":
                 out["occlusion_strength"] = _unit(info.get("strength", 1.0))
         if transforms:

@@ -48,6 +48,11 @@ class Surface:
     tangents: bool = field(default=False)   # draws need the mesh's tangent buffer
 
     @property
+    def shadowed_apart(self) -> bool:
+        """Drawn into shadow maps by rawk/stages/shadow_surfaces.py: a cut-out or double-sided."""
+        return self.alpha_cutoff is not None or self.double_sided
+
+    @property
     def shadow_key(self) -> tuple:
         """What changes a shadow map when it changes."""
         return (self.alpha_cutoff, self.alpha, self.double_sided, self.uv_base.tobytes())

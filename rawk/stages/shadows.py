@@ -191,8 +191,8 @@ class ShadowStage(Stage):
         else:
             pool.layered.use()
         # Cut-outs and double-sided parts: face by face, by a program of their own.
-        special = [it for it in items if it.surface is not None]
-        items = [it for it in items if it.surface is None]
+        special = [it for it in items if it.surface is not None and it.surface.shadowed_apart]
+        items = [it for it in items if it.surface is None or not it.surface.shadowed_apart]
         for f in range(6 if path == "sixpass" else 1):
             if path == "sixpass":
                 pool.use_layer(base + f)
