@@ -648,3 +648,15 @@ def test_mtl_specular_maps_and_dissolve(tmp_path):
     n = bumpy.normal_map[4, 3, :3] / 127.5 - 1.0
     slope = 2.0 * 32 / 255
     np.testing.assert_allclose(n, np.array([-slope, 0.0, 1.0]) / np.hypot(slope, 1.0), atol=0.01)
+
+
+def test_scene_files_take_the_model_file_factors_and_refuse_the_maps(tmp_path):
+    scene = rawk.Scene.from_dict({"rawk_scene": 1, "materials": {"gold": {
+        "albedo": [1.0, 0.78, 0.34], "metallic": 1, "roughness": 0.3, "emissive": [0.1, 0, 0],
+        "alpha_cutoff": 0.5, "double_sided": True, "occlusion_strength": 0.5, "normal_scale": 2}},
+        "meshes": [{"primitive": "sphere", "material": "gold"}]})
+    gold = scene.meshes[0].material
+    assert (gold.metallic, gold.roughness, gold.alpha_cutoff, gold.double_sided) == (1.0, 0.3, 0.5, True)
+    assert gold.constants()[1] == pytest.approx((1.0, 0.78, 0.34))
+    with pytest.raises(rawk.SceneError, match="normal_map"):
+        rawk.Scene.from_dict({"rawk_scene": 1, "materials": {"m": {"normal_map": "n.png"}}})

@@ -22,6 +22,8 @@ import numpy as np
 
 from ..gpu_scene import vertex_contents
 from ..gpu_surface import PLAIN, scene_emits
+from ..model import glsl_float
+from ..scene.material import DIELECTRIC_F0, ROUGH_POWER_MAX
 from .base import Stage, Target
 from .slots import LAYOUTS, MATERIAL_ID, gbuffer_defines
 
@@ -42,8 +44,9 @@ MIN_INSTANCES = 64
 # The instance output's value where nothing was hit.
 NO_INSTANCE = -1
 EMISSION = {"gbuffer.emission": Target("rgba16f")}   # rgb emitted radiance, a ambient occlusion
-# Model-file parameters as defines of glsl/geometry/gbuffer.frag.
-MAPPING = {"DIELECTRIC_F0": "0.04", "ROUGH_POWER_MAX": "4095.0"}
+# The metallic-roughness mapping's constants (rawk/scene/material.py) as defines of
+# glsl/geometry/gbuffer.frag.
+MAPPING = {"DIELECTRIC_F0": glsl_float(DIELECTRIC_F0), "ROUGH_POWER_MAX": glsl_float(ROUGH_POWER_MAX)}
 
 
 class GeometryStage(Stage):
@@ -185,10 +188,11 @@ class GeometryStage(Stage):
             # outputs and no texture fetch: the common case of untextured meshes).
             textured = batch.texture is not io.gpu.white
             surface = batch.surface
-            extra = {**PLAIN, "UV": textured, **(surface.defines if surface else {}), "EMISSION": emission}
-            variant = (textured, batch.mesh.colored, tuple(extra.values()))
+            variant = (textured, batch.mesh.colored, surface.order if surface else 0)
             prog = programs.get(variant)
             if prog is None:                    # this frame's uniforms, once per program
+                extra = {**PLAIN, "UV": textured, **(surface.defines if surface else {}),
+                         "EMISSION": emission}
                 prog = programs[variant] = io.programs.get(
                     "geometry/gbuffer.vert", "geometry/gbuffer.frag",
                     defines={"TEXTURED": variant[0], "VERTEX_COLOR": variant[1], "IDS": ids,
