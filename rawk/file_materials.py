@@ -37,34 +37,42 @@ _TAG = "\x1frawk-material:"    # appended to each glTF material's name: its inde
 _GREY = (0.5, 0.5, 0.5)
 
 
-def _chunks(data: bytes) -> tuple[dict, bytes]:
-    """A GLB's JSON and the bytes of its chunks after the JSON one."""
+def _chunks(data: bytes) -> tuple[dict, int]:
+    """A GLB's JSON and where its chunks after the JSON one start."""
     length = int.from_bytes(data[12:16], "little")
-    return json.loads(data[20:20 + length]), data[20 + length:]
+    return json.loads(data[20:20 + length]), 20 + length
 
 
-def gltf_source(path: Path, ext: str) -> tuple[io.BytesIO, dict]:
+def gltf_source(path: Path, ext: str) -> tuple[io.BytesIO | str, dict]:
     """The glTF file as trimesh should read it, and its JSON: each material's name gets its
     index appended (so a part's material is found in the JSON) and each primitive's TANGENT
-    becomes _TANGENT (a custom attribute, which trimesh keeps)."""
+    becomes _TANGENT (a custom attribute, which trimesh keeps). A file with neither is
+    read as it is (its path)."""
     data = path.read_bytes()
-    tree, rest = _chunks(data) if ext == ".glb" else (json.loads(data), b"")
-    edited = json.loads(json.dumps(tree))
+    view = memoryview(data)
+    tree, rest = _chunks(data) if ext == ".glb" else (json.loads(data), None)
+    if not isinstance(tree, dict):
+        return str(path), {}
+    edited, changed = json.loads(json.dumps(tree)), False
     for i, material in enumerate(edited.get("materials") or []):
         if isinstance(material, dict):
             material["name"] = f"{material.get('name', '')}{_TAG}{i}"
+            changed = True
     for mesh in edited.get("meshes") or []:
         for prim in mesh.get("primitives", []) if isinstance(mesh, dict) else []:
             attributes = prim.get("attributes") if isinstance(prim, dict) else None
             if isinstance(attributes, dict) and "TANGENT" in attributes:
                 attributes["_TANGENT"] = attributes.pop("TANGENT")
+                changed = True
+    if not changed:
+        return str(path), tree
     text = json.dumps(edited).encode()
     if ext != ".glb":
         return io.BytesIO(text), tree
     text += b" " * (-len(text) % 4)
-    body = len(text).to_bytes(4, "little") + b"JSON" + text + rest
-    return io.BytesIO(b"glTF" + (2).to_bytes(4, "little") + (12 + len(body)).to_bytes(4, "little")
-                      + body), tree
+    size = 12 + 8 + len(text) + len(view) - rest
+    return io.BytesIO(b"".join([b"glTF", (2).to_bytes(4, "little"), size.to_bytes(4, "little"),
+                                len(text).to_bytes(4, "little"), b"JSON", text, view[rest:]])), tree
 
 
 def _dict(value) -> dict:
