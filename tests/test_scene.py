@@ -758,7 +758,8 @@ IDENTITY = np.eye(4).tolist()
     (scene_with(meshes=[{"path": "model.3ds"}]),
      "$.meshes[0].path: model.3ds: unsupported mesh format '.3ds'"),
     (scene_with(lights=[{"position": [0, 0, 0]}]), "$.lights[0]: missing required key 'type'"),
-    (light(type="spot"), "$.lights[0].type: expected one of 'point', 'ellipsoid', got \"spot\""),
+    (light(type="area"), "$.lights[0].type: expected one of 'point', 'ellipsoid', 'spot', "
+                         "'directional', got \"area\""),
     (scene_with(lights=[{"type": "point"}]), "$.lights[0]: missing required key 'position'"),
     (light(type="point", radii=[1, 1, 1]), "$.lights[0].radii: unknown key (did you mean 'radius'?)"),
     (scene_with(lights=[{"type": "point", "position": [0, 0, 0]},

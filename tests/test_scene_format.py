@@ -258,7 +258,7 @@ BROKEN = {
     "matrix not affine": broken("meshes.1.transform", {"matrix": [[1, 0, 0, 0], [0, 1, 0, 0],
                                                                   [0, 0, 1, 0], [0, 0, 1, 1]]}),
     "light without type": broken("lights.0.type", None),
-    "unknown light type": broken("lights.0.type", "spot"),
+    "unknown light type": broken("lights.0.type", "area"),
     "light without position": broken("lights.0.position", None),
     "radii on a point light": broken("lights.0.radii", [1, 1, 1]),
     "radius on an ellipsoid light": broken("lights.1.radius", 1),

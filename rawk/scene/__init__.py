@@ -13,7 +13,7 @@ then ``instance``, ``scene`` and ``loader`` (scene files), which build on the me
 # __all__, and the other names that modules import from rawk.scene.
 from rawk.scene.camera import CAMERA_KEYS, POSE_FIELDS, Camera, camera_from_spec
 from rawk.scene.instance import MeshInstance
-from rawk.scene.lights import EllipsoidLight, Light, PointLight
+from rawk.scene.lights import DirectionalLight, EllipsoidLight, Light, PointLight, SpotLight
 from rawk.scene.loader import MAX_JSON_VALUES
 from rawk.scene.material import Material
 from rawk.scene.scene import Scene
@@ -25,6 +25,7 @@ __all__ = [
     "CAMERA_KEYS",
     "Camera",
     "camera_from_spec",
+    "DirectionalLight",
     "EllipsoidLight",
     "FieldError",
     "Light",
@@ -32,6 +33,7 @@ __all__ = [
     "MeshInstance",
     "PointLight",
     "Scene",
+    "SpotLight",
     "Versioned",
     "euler_matrix",
     "transform_matrix",

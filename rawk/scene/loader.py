@@ -345,7 +345,8 @@ class _Loader:
         if not isinstance(spec, dict):
             self.fail(path, f"expected an object, got {show_value(spec)}")
         if "type" not in spec:
-            self.fail(path, "missing required key 'type' (expected 'point' or 'ellipsoid')")
+            kinds = ", ".join(f"'{k}'" for k in LIGHT_TYPES)
+            self.fail(path, f"missing required key 'type' (expected one of {kinds})")
         kind = self.check(choice(*LIGHT_TYPES), spec["type"], f"{path}.type")
         required, optional = _LIGHT_KEYS[kind]
         fields = dict(self.object(spec, path, required=("type",) + required, optional=optional))

@@ -132,8 +132,8 @@ class Scene(Versioned):
 
     def add_light(self, light: Light) -> Light:
         if not isinstance(light, Light):
-            raise SceneError(f"add_light: expected a PointLight or EllipsoidLight, "
-                             f"got {type(light).__name__}")
+            raise SceneError(f"add_light: expected a PointLight or EllipsoidLight or SpotLight or "
+                             f"DirectionalLight, got {type(light).__name__}")
         self._append(self._lights, light)
         return light
 
@@ -152,13 +152,15 @@ class Scene(Versioned):
         raise SceneError(f"remove: {type(obj).__name__} {getattr(obj, 'name', '')!r} is not in "
                          "this scene")
 
-    def _derived(self) -> tuple[frozenset[str], tuple[Light, ...]]:
+    def _derived(self) -> tuple[frozenset[str], tuple[Light, ...], tuple[Light, ...]]:
         # What stages ask of the scene every frame, recomputed only after anything changed.
         stamp = last_stamp()
         if getattr(self, "_derived_stamp", None) != stamp:
             kinds = frozenset(m.kind for inst in self._meshes for m in inst.part_materials())
-            casting = tuple(l for l in self._lights if l.shadows and l.intensity > 0 and any(l.color))
-            self._derived_value = (kinds, casting)
+            giving = [l for l in self._lights if l.intensity > 0 and any(l.color)]
+            casting = tuple(l for l in giving if l.shadows and not l.directional)
+            suns = tuple(l for l in giving if l.directional)
+            self._derived_value = (kinds, casting, suns)
             self._derived_stamp = stamp
         return self._derived_value
 
@@ -184,8 +186,13 @@ class Scene(Versioned):
         return self._derived()[0]
 
     def shadow_casting_lights(self) -> tuple[Light, ...]:
-        """The lights with ``shadows`` on that give any light, in scene order."""
+        """The local lights (all but directional ones) with ``shadows`` on that give any
+        light, in scene order: the cube shadow maps' lights."""
         return self._derived()[1]
+
+    def directional_lights(self) -> tuple[Light, ...]:
+        """The directional lights that give any light, in scene order."""
+        return self._derived()[2]
 
     def bounds(self) -> np.ndarray | None:
         """World-space (2, 3) min/max over all meshes (conservative), or None without meshes."""
