@@ -16,10 +16,12 @@ from .scene import Scene, last_stamp
 # Interleaved vertex layout: position, normal, texcoord, colour.
 VERTEX_FORMAT = "3f 3f 2f 3f"
 VERTEX_ATTRS = ("in_position", "in_normal", "in_texcoord_0", "in_color")
-# Per light: centre, the three semi-axes (columns of R diag(r)), colour * intensity.
-LIGHT_FORMAT = "3f 3f 3f 3f 3f"
-LIGHT_ATTRS = ("in_center", "in_axis_x", "in_axis_y", "in_axis_z", "in_color")
-LIGHT_FLOATS = 15
+# Per light: centre, the three semi-axes (columns of R diag(r)), colour * intensity and the
+# cone (cos inner, cos outer) of a spot, whose axis is its frame's z (NO_CONE otherwise).
+LIGHT_FORMAT = "3f 3f 3f 3f 3f 2f"
+LIGHT_ATTRS = ("in_center", "in_axis_x", "in_axis_y", "in_axis_z", "in_color", "in_cone")
+LIGHT_FLOATS = 17
+NO_CONE = (-2.0, -2.0)   # glsl/include/lighting.glsl's: no cone factor
 
 
 @dataclass
@@ -112,15 +114,22 @@ def bounding_sphere(geometry, model: np.ndarray) -> np.ndarray:
     return np.append(centre, np.linalg.norm(hi - lo) / 2 * scale)
 
 
+def light_cone(light) -> tuple[float, float]:
+    """A spot light's (cos inner_angle, cos outer_angle); NO_CONE for other lights."""
+    return getattr(light, "cone", NO_CONE)
+
+
 def pack_lights(lights) -> np.ndarray:
-    """(N, 15) float32 rows of LIGHT_FORMAT; lights that cannot contribute are left out."""
+    """(N, 17) float32 rows of LIGHT_FORMAT of local lights; lights that cannot contribute
+    (and directional ones, lit by their own pass) are left out."""
     rows = []
     for light in lights:
         color = np.asarray(light.color, np.float64) * float(light.intensity)
-        if not color.any():
+        if not color.any() or light.directional:
             continue
         axes = np.asarray(light.rotation_matrix(), np.float64) * np.asarray(light.radii, np.float64)
-        rows.append(np.concatenate([light.position, axes[:, 0], axes[:, 1], axes[:, 2], color]))
+        rows.append(np.concatenate([light.position, axes[:, 0], axes[:, 1], axes[:, 2], color,
+                                    light_cone(light)]))
     if not rows:
         return np.zeros((0, LIGHT_FLOATS), np.float32)
     return np.asarray(rows, np.float32)

@@ -73,17 +73,34 @@ class Lights:
     colour: np.ndarray      # (L, 3) colour × intensity
     reach: np.ndarray       # (L,) largest radius: the bounding sphere
     shadows: np.ndarray     # (L,) bool
+    cone: np.ndarray        # (L, 2) a spot's (cos inner, cos outer); NaN for other lights
 
     @classmethod
     def of(cls, lights: tuple[Light, ...]) -> Lights:
-        lights = [light for light in lights if light.intensity > 0 and any(light.color)]
+        """The local lights (not directional ones) that give any light."""
+        lights = [light for light in lights
+                  if light.intensity > 0 and any(light.color) and not light.directional]
         radii = np.array([light.radii for light in lights]).reshape(-1, 3)
         rotations = np.array([light.rotation_matrix() for light in lights]).reshape(-1, 3, 3)
         return cls(np.array([light.position for light in lights]).reshape(-1, 3),
                    rotations.transpose(0, 2, 1) / radii[:, :, None],
                    np.array([np.multiply(light.color, light.intensity)
                              for light in lights]).reshape(-1, 3),
-                   radii.max(axis=1), np.array([light.shadows for light in lights], bool))
+                   radii.max(axis=1), np.array([light.shadows for light in lights], bool),
+                   np.array([getattr(light, "cone", (np.nan, np.nan))
+                             for light in lights], np.float64).reshape(-1, 2))
+
+
+def cone_factor(u: np.ndarray, d2: np.ndarray, cone: np.ndarray) -> np.ndarray:
+    """A spot's smoothstep(cos outer, cos inner, cos θ) at unit-sphere coordinates ``u``
+    (the spot's axis is its frame's z, so cos θ = u_z / |u|); 1 at the apex and where
+    ``cone`` is NaN (not a spot); equal edges are a hard edge, 1 from cos outer on."""
+    inner, outer = cone[:, 0], cone[:, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.where(d2 > 0, u[:, 2] / np.sqrt(d2), 1.0)
+        s = np.clip((cos - outer) / (inner - outer), 0.0, 1.0)
+    smooth = np.where(inner > outer, s * s * (3.0 - 2.0 * s), (cos >= outer).astype(np.float64))
+    return np.where(np.isnan(outer) | ~(d2 > 0), 1.0, smooth)
 
 
 # --------------------------------------------------------------------------- shading
@@ -182,7 +199,7 @@ def light_sums(s: Surface, lights: Lights, caster: Caster,
             u = offsets @ lights.to_unit[ids].transpose(0, 2, 1)    # rows: diag(1/r) Rᵀ (p − c)
             d2 = (u * u).sum(axis=2)
         li, p = np.nonzero(d2 < 1.0)            # only pixels inside each light's ellipsoid
-        att = (1.0 - d2[li, p]) ** 2
+        att = (1.0 - d2[li, p]) ** 2 * cone_factor(u[li, p], d2[li, p], lights.cone[ids[li]])
         li = ids[li]
 
         to_light = lights.centre[li] - s.points[p]

@@ -49,12 +49,12 @@ void main() {
     for (int i = u_first; i < u_first + u_count; ++i) {
         ivec2 at = ivec2((i % PER_ROW) * LIGHT_TEXELS, i / PER_ROW);
         vec4 t0 = texelFetch(s_lights, at, 0);                 // centre (eye-relative), extent
-        mat3 to_unit = mat3(texelFetch(s_lights, at + ivec2(1, 0), 0).xyz,
-                            texelFetch(s_lights, at + ivec2(2, 0), 0).xyz,
-                            texelFetch(s_lights, at + ivec2(3, 0), 0).xyz);
+        vec4 t1 = texelFetch(s_lights, at + ivec2(1, 0), 0);   // unit-sphere map rows, the cone in w
+        vec4 t2 = texelFetch(s_lights, at + ivec2(2, 0), 0);
+        mat3 to_unit = mat3(t1.xyz, t2.xyz, texelFetch(s_lights, at + ivec2(3, 0), 0).xyz);
         vec4 t4 = texelFetch(s_lights, at + ivec2(4, 0), 0);   // colour * intensity, first layer or -1
         LightTerms t;
-        if (!light_terms(p, n, u_power, t0.xyz, to_unit, t)) continue;
+        if (!light_terms(p, n, u_power, t0.xyz, to_unit, vec2(t1.w, t2.w), t)) continue;
         float vis = 1.0;
         if (t4.w >= 0.0) {
             vec3 lv = p - t0.xyz;

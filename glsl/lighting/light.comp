@@ -36,7 +36,8 @@ uniform float u_bias;           // normal offset, in shadow-map texels at the re
 layout(local_size_x = TILE, local_size_y = TILE) in;
 
 // Seven vec4 a light (light_list.vert): (centre, r), (to_unit col 0, g), (col 1, b),
-// (col 2, shadow layer or -1), (semi-axis 0, shadow extent), (semi-axis 1, 0), (semi-axis 2, 0).
+// (col 2, shadow layer or -1), (semi-axis 0, shadow extent), (semi-axis 1, cos inner),
+// (semi-axis 2, cos outer): a spot's cone, NO_CONE for other lights.
 layout(std430, binding = 0) readonly buffer Lights {
     vec4 u_lights[];
 };
@@ -68,6 +69,7 @@ shared uint tile_mask[WORDS];   // bit j: light u_first + chunk + j reaches the 
 shared uint tile_base[WORDS];   // list position of each word's first set bit
 shared uint tile_count;         // lights listed this chunk
 shared vec4 tile_lights[4 * CHUNK];   // their first four vec4 (centre, to_unit, colour, layer)
+shared vec2 tile_cone[CHUNK];
 #if SHADOWS
 shared float tile_extent[CHUNK];
 #endif
@@ -169,6 +171,7 @@ void main() {
                 uint slot = tile_base[j >> 5u] + uint(bitCount(word & (bit - 1u)));
                 int b = 7 * (u_first + chunk + int(j));
                 for (int k = 0; k < 4; ++k) tile_lights[4u * slot + uint(k)] = u_lights[b + k];
+                tile_cone[slot] = vec2(u_lights[b + 5].w, u_lights[b + 6].w);
 #if SHADOWS
                 tile_extent[slot] = u_lights[b + 4].w;
 #endif
@@ -179,7 +182,8 @@ void main() {
                 vec4 l0 = tile_lights[4u * k], l1 = tile_lights[4u * k + 1u];
                 vec4 l2 = tile_lights[4u * k + 2u], l3 = tile_lights[4u * k + 3u];
                 LightTerms t;
-                if (!hit || !light_terms(p, n, np.w, l0.xyz, mat3(l1.xyz, l2.xyz, l3.xyz), t)) continue;
+                if (!hit || !light_terms(p, n, np.w, l0.xyz, mat3(l1.xyz, l2.xyz, l3.xyz), tile_cone[k], t))
+                    continue;
                 float vis = 1.0;
 #if SHADOWS
                 if (l3.w >= 0.0) {

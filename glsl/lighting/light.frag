@@ -20,6 +20,7 @@ uniform vec2 u_viewport;      // pixels
 flat in vec3 g_center;
 flat in mat3 g_to_unit;
 flat in vec3 g_color;
+flat in vec2 g_cone;          // a spot's (cos inner, cos outer), else NO_CONE
 
 layout(location = 0) out vec4 o_light;
 #if SPECULAR_RGB
@@ -30,7 +31,7 @@ void main() {
 #if COUNT_PIXELS
     // Measurement only (benchmarks/fill_floor.py): every fragment of every box counts 1.
     // .gba keep every light input alive (unused inputs would leave the program); only .r is read.
-    o_light = vec4(1.0, g_center + g_to_unit * vec3(1.0) + g_color);
+    o_light = vec4(1.0, g_center + g_to_unit * vec3(1.0) + g_color + g_cone.xyy);
 #if SHADOWS
     o_light.g += g_shadow.x;
 #endif
@@ -44,7 +45,7 @@ void main() {
     vec3 p = view_position(ndc, depth);
     LightTerms t;
     vec3 n = np.xyz;
-    if (!light_terms(p, n, np.w, g_center, g_to_unit, t)) discard;
+    if (!light_terms(p, n, np.w, g_center, g_to_unit, g_cone, t)) discard;
     float vis = 1.0;
 #if SHADOWS
     // Normal offset against acne: texel footprint at distance r on a face centre is 2r/res.

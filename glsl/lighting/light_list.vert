@@ -4,8 +4,8 @@
 // The same view-space centre, semi-axes and unit-sphere map light.vert hands the box path,
 // so both paths shade with identical per-light values. Seven vec4 a light:
 //   (centre, colour r), (to_unit col 0, colour g), (col 1, colour b), (col 2, shadow layer),
-//   (semi-axis 0, shadow extent), (semi-axis 1, 0), (semi-axis 2, 0)
-// with shadow layer -1 for a light without a cube map.
+//   (semi-axis 0, shadow extent), (semi-axis 1, cos inner), (semi-axis 2, cos outer)
+// with shadow layer -1 for a light without a cube map and the cone NO_CONE but for spots.
 // ---------------------------------------------------------------------------------------
 uniform mat4 u_view;
 
@@ -14,6 +14,7 @@ in vec3 in_axis_x;   // columns of R * diag(r): the ellipsoid's semi-axes in wor
 in vec3 in_axis_y;
 in vec3 in_axis_z;
 in vec3 in_color;    // colour * intensity
+in vec2 in_cone;     // a spot's (cos inner, cos outer), else NO_CONE
 #if SHADOWS
 in vec2 in_shadow;   // first array layer of the light's cube map, its extent
 #endif
@@ -40,6 +41,6 @@ void main() {
     t_light2 = vec4(to_unit[1], in_color.b);
     t_light3 = vec4(to_unit[2], shadow.x);
     t_light4 = vec4(axes[0], shadow.y);
-    t_light5 = vec4(axes[1], 0.0);
-    t_light6 = vec4(axes[2], 0.0);
+    t_light5 = vec4(axes[1], in_cone.x);
+    t_light6 = vec4(axes[2], in_cone.y);
 }

@@ -11,7 +11,9 @@
 
 uniform sampler2D s_depth;    // linear view depth, 0 where nothing was hit
 layout(std140) uniform Lights {   // BLOCK_LIGHTS lights from mask word u_first_word on
-    vec4 u_lights[4 * BLOCK_LIGHTS];   // (centre, r), (to_unit col 0, g), (col 1, b), (col 2, 0)
+    // (centre, r), (to_unit col 0, g), (col 1, b), (col 2, 0); with LIGHT_VEC4S 5 also
+    // (cos inner, cos outer, 0, 0): the cone (tiled.py)
+    vec4 u_lights[LIGHT_VEC4S * BLOCK_LIGHTS];
 };
 uniform usampler2D s_masks;   // R32UI: word w of tile (x, y) at (x, y + w * u_tiles.y)
 uniform ivec2 u_tiles;        // tile grid
@@ -53,10 +55,16 @@ void main() {
             o_light.r += 1.0;                    // measurement: lights visited by this pixel
             continue;
 #endif
-            vec4 l0 = u_lights[4 * i], l1 = u_lights[4 * i + 1], l2 = u_lights[4 * i + 2];
-            mat3 to_unit = mat3(l1.xyz, l2.xyz, u_lights[4 * i + 3].xyz);
+            int b = LIGHT_VEC4S * i;
+            vec4 l0 = u_lights[b], l1 = u_lights[b + 1], l2 = u_lights[b + 2];
+            mat3 to_unit = mat3(l1.xyz, l2.xyz, u_lights[b + 3].xyz);
+#if LIGHT_VEC4S > 4
+            vec2 cone = u_lights[b + 4].xy;
+#else
+            vec2 cone = NO_CONE;
+#endif
             LightTerms t;
-            if (!light_terms(p, n, np.w, l0.xyz, to_unit, t)) continue;
+            if (!light_terms(p, n, np.w, l0.xyz, to_unit, cone, t)) continue;
             vec3 diffuse = t.diffuse * vec3(l0.w, l1.w, l2.w);
             o_light += vec4(diffuse, lum(diffuse * t.specular));
 #if SPECULAR_RGB

@@ -13,6 +13,7 @@ uniform float u_near;
 uniform float u_extent;
 uniform int u_base_layer;
 uniform bool u_mirrored;    // model matrix flips winding
+uniform int u_faces;        // bit f set: face f is drawn (a spot's cone misses the others)
 
 in vec3 v_world[];
 out vec3 g_l;
@@ -24,6 +25,7 @@ void main() {
     if (dot(n, l0) >= 0.0) return;                   // faces away from the light
     vec3 l[3] = vec3[](l0, l1, l2);
     for (int f = 0; f < 6; ++f) {
+        if ((u_faces & (1 << f)) == 0) continue;
         vec4 c[3];
         for (int i = 0; i < 3; ++i) c[i] = face_clip(CUBE_FACE[f] * l[i], u_near, u_extent);
         // Outside this face's frustum when all three vertices are beyond one of its planes.

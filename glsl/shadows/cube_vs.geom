@@ -6,6 +6,7 @@ layout(triangle_strip, max_vertices = 18) out;
 uniform float u_near;
 uniform int u_base_layer;
 uniform bool u_mirrored;
+uniform int u_faces;        // bit f set: face f is drawn (a spot's cone misses the others)
 
 in vec3 v_l[];
 in vec3 v_zpos[];
@@ -27,6 +28,7 @@ void main() {
     if (u_mirrored) n = -n;
     if (dot(n, v_l[0]) >= 0.0) return;               // faces away from the light
     for (int f = 0; f < 6; ++f) {
+        if ((u_faces & (1 << f)) == 0) continue;
         vec4 c0 = unpack(f, 0), c1 = unpack(f, 1), c2 = unpack(f, 2);
         vec3 w = vec3(c0.w, c1.w, c2.w);
         if (all(lessThan(w, vec3(u_near)))) continue;

@@ -11,7 +11,7 @@ from ..errors import SettingsError
 from .base import Stage, Target
 from .compute import ComputeLights, calibrated_light_path, light_path
 from .slots import gbuffer_defines, normal_samplers
-from .tiled import VEC4S, TiledLights, block_lights
+from .tiled import CONE_VEC4S, VEC4S, TiledLights, block_lights, cone_block_lights, has_cones
 
 
 class LightingStage(Stage):
@@ -101,9 +101,13 @@ class LightingStage(Stage):
     def _tiled_pass(self, io) -> None:
         s, view, ctx = io.settings, io.view, io.ctx
         per_block = block_lights(ctx)
-        tiles, words, pairs = self._tiled.upload(io, io.gpu.light_data, s.light_tile, per_block)
+        vec4s = VEC4S
+        if has_cones(io.gpu.light_data):           # a spot among them: a fifth vec4 a light
+            per_block, vec4s = cone_block_lights(per_block), CONE_VEC4S
+        tiles, words, pairs = self._tiled.upload(io, io.gpu.light_data, s.light_tile, per_block, vec4s)
         prog = io.programs.get("fullscreen.vert", "lighting/tiled.frag",
                                defines={"SPECULAR_RGB": s.specular == "rgb", "BLOCK_LIGHTS": per_block,
+                                        "LIGHT_VEC4S": vec4s,
                                         "COUNT_PIXELS": self.count_pixels, **gbuffer_defines(s)})
         ctx.disable(moderngl.BLEND | moderngl.DEPTH_TEST)
         io.bind(prog, s_depth="depth", **normal_samplers(s))
@@ -114,8 +118,8 @@ class LightingStage(Stage):
             prog["Lights"].binding = 0
         block_words = per_block // 32
         for first in range(0, words, block_words):   # one pass per block of lights
-            self._tiled.lights.bind_to_uniform_block(0, offset=first * 32 * VEC4S * 16,
-                                                     size=per_block * VEC4S * 16)
+            self._tiled.lights.bind_to_uniform_block(0, offset=first * 32 * vec4s * 16,
+                                                     size=per_block * vec4s * 16)
             io.uniforms(prog, u_first_word=first, u_words=min(block_words, words - first))
             io.fullscreen(prog)
             if first == 0:                      # later blocks add onto the first

@@ -22,13 +22,14 @@ import moderngl
 import numpy as np
 
 from .. import cache
+from ..cones import ALL_FACES, cone_faces, cone_touches
 from ..errors import ContextError, SettingsError
-from ..gpu_scene import LIGHT_ATTRS, pack_lights
+from ..gpu_scene import LIGHT_ATTRS, LIGHT_FORMAT, pack_lights
 from .base import FRONT_FACE, Stage
 from .slots import MATERIAL_ID, SHADOWS, Batch, ShadowMaps
 
 PATHS = ("gs", "vs", "sixpass")
-SHADOW_LIGHT_FORMAT = "3f 3f 3f 3f 3f 2f"      # gpu_scene's light row + (first layer, extent)
+SHADOW_LIGHT_FORMAT = LIGHT_FORMAT + " 2f"      # gpu_scene's light row + (first layer, extent)
 NEAR = 1e-4      # near plane of the cube faces, in units of the light's extent
 # Each face frame (sc, tc, ma) is left-handed, which cancels the reflection of looking along
 # +ma: a triangle facing the light keeps its counter-clockwise winding on every face.
@@ -171,16 +172,18 @@ class ShadowStage(Stage):
         return self._auto
 
     # -- rendering ------------------------------------------------------------------------
-    def render_map(self, io, path: str, light, slot: Slot, items) -> None:
-        """Clear the slot's six layers to 1 (no occluder) and draw the light's occluders."""
+    def render_map(self, io, path: str, light, slot: Slot, items) -> int:
+        """Clear the slot's six layers to 1 (no occluder) and draw the light's occluders
+        into the faces it lights (a spot's cone: those it reaches); returns those faces."""
         pool, ctx = self.pool, io.ctx
         base = 6 * slot.index
         for f in range(6):
             pool.use_layer(base + f).clear(1.0, 1.0, 1.0, 1.0)
         extent = float(max(light.radii))
+        faces = lit_faces(light, io.settings.shadow)
         prog = self._programs(io, path)
         io.uniforms(prog, u_center=tuple(map(float, light.position)), u_near=NEAR * extent,
-                    u_extent=extent, u_base_layer=base)
+                    u_extent=extent, u_base_layer=base, u_faces=faces)
         ctx.disable(moderngl.DEPTH_TEST)
         ctx.enable(moderngl.BLEND)
         ctx.blend_equation = moderngl.MIN
@@ -191,6 +194,8 @@ class ShadowStage(Stage):
             pool.layered.use()
         for f in range(6 if path == "sixpass" else 1):
             if path == "sixpass":
+                if not faces >> f & 1:
+                    continue
                 pool.use_layer(base + f)
                 io.uniforms(prog, u_face=f)
             for item in items:
@@ -202,6 +207,7 @@ class ShadowStage(Stage):
         ctx.blend_equation = moderngl.FUNC_ADD
         ctx.disable(moderngl.BLEND | moderngl.CULL_FACE)
         ctx.front_face = FRONT_FACE          # the camera's again (base.FLIP_Y)
+        return faces
 
     def execute(self, io) -> None:
         s = io.settings.shadow
@@ -219,13 +225,17 @@ class ShadowStage(Stage):
         # Which occluders each light's volume touches (bounding spheres).
         gap = np.linalg.norm(spheres[:, None, :3] - item_spheres[None, :, :3], axis=2)
         touches = gap <= spheres[:, None, 3] + item_spheres[None, :, 3]
+        for i, light in enumerate(lights):   # a spot's occluders: those its cone may reach
+            if hasattr(light, "cone") and len(item_spheres):
+                touches[i] &= cone_touches(light.position, light.direction,
+                                           np.radians(light.outer_angle), item_spheres)
         eye = np.asarray(view.camera.position, np.float64)
         distance = np.linalg.norm(spheres[:, :3] - eye, axis=1) if len(lights) else np.zeros(0)
 
         by_light = {sl.light_id: sl for sl in pool.slots if sl.light_id >= 0}
         order = sorted(range(len(lights)), key=lambda i: id(lights[i]) not in by_light)
         batches = [order[i:i + pool.capacity] for i in range(0, len(order), pool.capacity)]
-        stats = {"rendered": 0, "evictions": 0}
+        stats = {"rendered": 0, "evictions": 0, "faces": 0}
         budget = [s.updates_per_frame]
         single = len(batches) <= 1
 
@@ -270,10 +280,12 @@ class ShadowStage(Stage):
 
         def render_now(todo) -> None:
             for i, slot, sig in todo:
-                self.render_map(io, path, lights[i], slot, occluders(i))
+                faces = self.render_map(io, path, lights[i], slot, occluders(i))
                 slot.signature = sig
                 stats["rendered"] += 1
+                stats["faces"] += bin(faces).count("1")
             io.stats["shadow_maps_rendered"] = stats["rendered"]   # later batches count too
+            io.stats["shadow_faces_rendered"] = stats["faces"]
 
         out = []
         for n, batch in enumerate(batches):
@@ -290,7 +302,8 @@ class ShadowStage(Stage):
         last = batches[-1] if batches else []
         io.put("shadows", ShadowMaps(pool.texture, pool.resolution, out,
                                      {id(lights[i]): 6 * by_light[id(lights[i])].index for i in last}))
-        io.stats.update(shadow_maps_rendered=stats["rendered"], shadow_cache_bytes=pool.nbytes,
+        io.stats.update(shadow_maps_rendered=stats["rendered"], shadow_faces_rendered=stats["faces"],
+                        shadow_cache_bytes=pool.nbytes,
                         shadow_cache_resident=sum(sl.light_id >= 0 for sl in pool.slots),
                         shadow_cache_evictions=stats["evictions"], shadow_path=path,
                         shadow_batches=len(out))
@@ -314,6 +327,16 @@ class ShadowStage(Stage):
             self._vaos[key] = ctx.vertex_array(prog, [(self._vbos[index], SHADOW_LIGHT_FORMAT, *LIGHT_ATTRS,
                                                        "in_shadow")])
         return self._vaos[key]
+
+
+def lit_faces(light, shadow) -> int:
+    """The cube faces a light's map needs: all six, or those a spot's cone reaches, widened
+    by the turn of the lookup's normal offset (``shadow.bias`` texels at the receiver turn
+    its direction by at most 2 bias / resolution radians)."""
+    if not hasattr(light, "cone"):
+        return ALL_FACES
+    return cone_faces(light.direction, np.radians(light.outer_angle),
+                      4.0 * max(shadow.bias, 1.0) / shadow.resolution + 1e-4)
 
 
 # -- shadow.path = auto -------------------------------------------------------------------

@@ -19,8 +19,10 @@ from ..errors import ContextError
 
 # Per light, 4 vec4 of a uniform block (std140): (centre, colour r), the unit-sphere map's
 # columns with colour g, b and 0 in w. A uniform block, not a texture: per-pixel texel
-# fetches of every light's data cost more than the lighting itself on llvmpipe.
+# fetches of every light's data cost more than the lighting itself on llvmpipe. When a spot
+# light is among them, a fifth vec4 holds each light's cone (CONE_VEC4S).
 VEC4S = 4
+CONE_VEC4S = 5
 
 
 def block_lights(ctx) -> int:
@@ -29,13 +31,24 @@ def block_lights(ctx) -> int:
     return max(32, min(1024, ctx.info["GL_MAX_UNIFORM_BLOCK_SIZE"] // (16 * VEC4S)) // 32 * 32)
 
 
+def cone_block_lights(per_block: int) -> int:
+    """Lights of CONE_VEC4S vec4 that fit the block of ``per_block`` lights of VEC4S."""
+    return max(32, per_block * VEC4S // CONE_VEC4S // 32 * 32)
+
+
+def has_cones(data: np.ndarray) -> bool:
+    """Whether any of ``data``'s lights (pack_lights rows) is a spot."""
+    return bool(len(data)) and bool((data[:, 16] > -1.0).any())
+
+
 def light_boxes(data: np.ndarray, view_matrix: np.ndarray, proj: np.ndarray, near: float,
                 size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per light of ``data`` (gpu_scene.pack_lights rows, world space): its pixel box
     ``(x0, y0, x1, y1)`` (inclusive, in gl_FragCoord pixels of ``proj``), whether it is on screen, and
     its view-space centre and unit-sphere map. The box is the ellipsoid's exact screen box
     (its dual quadric's tangent planes), one pixel wider against rounding; the whole viewport
-    when the eye is inside the ellipsoid or it crosses the near plane (as light.geom)."""
+    when the eye is inside the ellipsoid or it crosses the near plane (as light.geom). A
+    spot's is its sphere's: light.geom's tighter cone box is not binned here."""
     w, h = size
     n = len(data)
     v3 = view_matrix[:3, :3]
@@ -105,19 +118,23 @@ class TiledLights:
                 obj.release()
         self.lights = self.masks = None
 
-    def upload(self, io, data: np.ndarray, tile: int, per_block: int) -> tuple[tuple[int, int], int, int]:
-        """Bin ``data``'s lights into tiles and upload the block and the masks; returns the
-        tile grid, the mask words per tile and the (light, tile) pairs."""
+    def upload(self, io, data: np.ndarray, tile: int, per_block: int,
+               vec4s: int = VEC4S) -> tuple[tuple[int, int], int, int]:
+        """Bin ``data``'s lights into tiles and upload the block (``vec4s`` a light: the
+        cones in the fifth when CONE_VEC4S) and the masks; returns the tile grid, the mask
+        words per tile and the (light, tile) pairs."""
         view, ctx = io.view, io.ctx
         size = (view.width, view.height)
         boxes, visible, (centre, to_unit) = light_boxes(data, view.view, view.proj, view.camera.near, size)
         masks = tile_masks(boxes, visible, size, tile)
         words, ty, tx = masks.shape[0] - 1, masks.shape[1], masks.shape[2]
         n = len(data)
-        packed = np.zeros((-(-n // per_block) * per_block, VEC4S, 4), np.float32)
+        packed = np.zeros((-(-n // per_block) * per_block, vec4s, 4), np.float32)
         packed[:n, 0, :3] = centre
         packed[:n, 1:4, :3] = to_unit.transpose(0, 2, 1)   # columns, as mat3() takes them
         packed[:n, 0:3, 3] = data[:, 12:15]                # colour * intensity
+        if vec4s == CONE_VEC4S:
+            packed[:n, 4, :2] = data[:, 15:17]             # cone (cos inner, cos outer)
         if self.lights is None or self.lights.size < packed.nbytes:
             if self.lights is not None:
                 self.lights.release()

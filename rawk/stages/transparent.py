@@ -15,10 +15,12 @@ import moderngl
 import numpy as np
 
 from ..errors import ContextError
+from ..gpu_scene import light_cone
 from .base import OVER, Stage, Target
 from .slots import HDR, MATERIAL_ID
 
-TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map, colour + layer
+TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map (the first two
+             # with a spot's cone, cos inner and cos outer, in w), colour + layer
 PER_ROW = 204  # lights a texture row holds: 1020 texels, under GL 3.3's minimum size of 1024
 
 
@@ -65,7 +67,7 @@ class TransparentStage(Stage):
         eye = np.asarray(view.camera.position, np.float64)
         shadows = io.value("shadows")
         layers = shadows.layers if shadows is not None else {}
-        lights = [l for l in scene.lights if l.intensity > 0 and any(l.color)]
+        lights = [l for l in scene.lights if l.intensity > 0 and any(l.color) and not l.directional]
         # Each light's TEXELS * 4 floats once, then every (item, light) pair whose bounding
         # spheres meet, in item order and light order within an item (numpy, not a loop
         # over pairs: 65 parts x 1,024 lights cost ~0.9 s a frame in Python).
@@ -79,8 +81,9 @@ class TransparentStage(Stage):
             reach[i] = max(l.radii)
             layer = layers.get(id(l), -1) if l.shadows else -1
             shadowed_out[i] = l.shadows and layer < 0
-            table[i] = [*(centres[i] - eye), reach[i], *to_unit[0], 0,
-                        *to_unit[1], 0, *to_unit[2], 0, *(np.asarray(l.color) * l.intensity), layer]
+            cone = light_cone(l)
+            table[i] = [*(centres[i] - eye), reach[i], *to_unit[0], cone[0],
+                        *to_unit[1], cone[1], *to_unit[2], 0, *(np.asarray(l.color) * l.intensity), layer]
         near = np.zeros((len(items), len(lights)), bool)
         if lights and items:
             spheres = np.array([item.sphere for item in items], np.float64)
