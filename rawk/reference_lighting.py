@@ -1,7 +1,8 @@
 """The exact lighting and shadow model of rawk.reference (docs/scene-format.md), in float64:
 the scene's triangles and lights, the shading inputs where a ray hits a surface, and there
-each light's ellipsoidal attenuation, N·L and Blinn-Phong lobe, with shadows by a ray cast to
-the light's centre.
+each local light's ellipsoidal attenuation (times a spot's cone factor), N·L and Blinn-Phong
+lobe, with shadows by a ray cast to the light's centre; each directional light's N·L and
+lobe, with shadows by a ray cast along the light to infinity.
 """
 from __future__ import annotations
 
@@ -234,10 +235,31 @@ def light_sums(s: Surface, lights: Lights, caster: Caster,
     return diffuse, specular
 
 
+def sun_sums(s: Surface, light: Light, caster: Caster,
+             offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """A directional light's max(N·L, 0)·Vis·C and its lobe-weighted sum at each point: Att
+    = 1, L = −direction, Vis by a ray cast along L to infinity."""
+    l = -np.asarray(light.direction, np.float64)
+    n_dot_l = s.normals @ l
+    weight = np.maximum(n_dot_l, 0.0)
+    h = l + s.views
+    h_len = np.linalg.norm(h, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n_dot_h = np.where(h_len > 0, np.einsum("ij,ij->i", s.normals, h) / h_len, 0.0)
+    lobe = np.maximum(n_dot_h, 0.0) ** s.power
+    if light.shadows:
+        cast = np.flatnonzero(n_dot_l > 0)
+        origins = s.points[cast] + offset * s.normals[cast]
+        blocked = caster.first_hit(origins, np.broadcast_to(l, origins.shape), 0.0, np.inf)[0]
+        weight[cast[blocked >= 0]] = 0.0
+    colour = np.multiply(light.color, light.intensity)
+    return weight[:, None] * colour, (weight * lobe)[:, None] * colour
+
+
 def shade(scene: Scene, s: Surface, tiles: np.ndarray, caster: Caster,
           offset: float) -> tuple[np.ndarray, np.ndarray]:
     """Radiance of the exact model at each surface point, and its diffuse part (what skin
-    scatters); lights are culled per screen tile."""
+    scatters); local lights are culled per screen tile, directional ones reach every point."""
     lights = Lights.of(scene.lights)
     light_diffuse, light_specular = np.zeros_like(s.points), np.zeros_like(s.points)
     if len(lights.centre):
@@ -245,5 +267,10 @@ def shade(scene: Scene, s: Surface, tiles: np.ndarray, caster: Caster,
         for sel in np.split(order, np.flatnonzero(np.diff(tiles[order])) + 1):
             light_diffuse[sel], light_specular[sel] = light_sums(s.subset(sel), lights, caster,
                                                                  offset)
+    for light in scene.lights:
+        if light.directional and light.intensity > 0 and any(light.color) and len(s.points):
+            diffuse, specular = sun_sums(s, light, caster, offset)
+            light_diffuse += diffuse
+            light_specular += specular
     diffuse = light_diffuse * s.albedo
     return np.asarray(scene.ambient) * s.albedo + diffuse + light_specular * s.specular, diffuse

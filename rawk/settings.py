@@ -156,6 +156,24 @@ class ShadowSettings(_Group):
 
 
 @dataclass(frozen=True)
+class SunSettings(_Group):
+    """Cascaded shadow maps of shadowed directional lights (practical splits, Zhang et al.
+    2006; bounding-sphere cascades snapped to their texels, Valient 2008), filtered by ESM
+    as the cube maps are (`shadow.esm_k`, `shadow.bits`)."""
+    cascades: int = option(
+        "Cascades per shadowed directional light: the view depths from the near plane to the "
+        "scene's far side are split into this many slices, each in its own square map.",
+        presets={"fast": 2, "balanced": 3, "reference": 4}, lo=1, hi=4, type=int)
+    split: float = option(
+        "Split scheme λ: slice i of N ends at λ n (f/n)^(i/N) + (1 − λ)(n + (f − n) i/N), "
+        "1 logarithmic, 0 uniform.", presets=0.75, lo=0.0, hi=1.0, type=float)
+    resolution: int = option("Side of each cascade's map in texels.", presets={
+        "fast": 512, "balanced": 1024, "reference": 2048}, lo=64, hi=4096, type=int)
+    bias: float = option("Receiver offset along its normal, in texels of its cascade.",
+                         presets=1.5, lo=0.0, hi=16.0, type=float)
+
+
+@dataclass(frozen=True)
 class SkinSettings(_Group):
     """Screen-space subsurface scattering of skin (Hable et al. 2009; Jimenez et al. 2009;
     d'Eon & Luebke 2007)."""
@@ -201,9 +219,10 @@ class DisplaySettings(_Group):
 
 # group attribute -> (class, key prefix). Lighting and display knobs are top-level keys
 # (`specular`, `tonemap`, `aa`), as scene files and --set spell them (docs/scene-format.md).
-_GROUPS = {"lighting": LightingSettings, "shadow": ShadowSettings, "sss": SkinSettings,
-           "bloom": BloomSettings, "display": DisplaySettings}
-_PREFIX = {"lighting": "", "shadow": "shadow.", "sss": "sss.", "bloom": "bloom.", "display": ""}
+_GROUPS = {"lighting": LightingSettings, "shadow": ShadowSettings, "sun": SunSettings,
+           "sss": SkinSettings, "bloom": BloomSettings, "display": DisplaySettings}
+_PREFIX = {"lighting": "", "shadow": "shadow.", "sun": "sun.", "sss": "sss.", "bloom": "bloom.",
+           "display": ""}
 # Dotted user-facing key -> (group attribute, field name).
 _KEYS: dict[str, tuple[str, str]] = {}
 for _group, _cls in _GROUPS.items():
@@ -221,6 +240,7 @@ class Settings:
     preset: str = "balanced"
     lighting: LightingSettings = field(default_factory=LightingSettings)
     shadow: ShadowSettings = field(default_factory=ShadowSettings)
+    sun: SunSettings = field(default_factory=SunSettings)
     sss: SkinSettings = field(default_factory=SkinSettings)
     bloom: BloomSettings = field(default_factory=BloomSettings)
     display: DisplaySettings = field(default_factory=DisplaySettings)

@@ -47,8 +47,9 @@ def test_the_default_stages_run_in_the_order_given_when_that_order_fits(gl_ctx):
     assert names(order(stages, settings)) == names(stages)
     # Reversed, the declarations alone put every stage after what it reads; only the two
     # stages drawing over hdr (skin, transparent) keep the order they were given in.
-    assert names(order(stages[::-1], settings)) == ["shadows", "geometry", "lighting", "resolve",
-                                                    "transparent", "skin", "bloom", "display", "aa"]
+    assert names(order(stages[::-1], settings)) == ["sun_shadows", "shadows", "geometry", "lighting",
+                                                    "resolve", "transparent", "skin", "bloom",
+                                                    "display", "aa"]
 
 
 def test_a_stage_runs_after_the_writers_of_what_it_reads_wherever_it_was_put():
@@ -85,7 +86,7 @@ def test_a_renderer_with_a_stage_missing_fails_before_drawing(gl_ctx):
             r.plan(scene)
         with pytest.raises(PipelineError, match="'lighting' stage reads slot"):
             r.render(scene)
-        with pytest.raises(PipelineError, match="no stage named 'nope'; the stages are shadows, lighting"):
+        with pytest.raises(PipelineError, match="no stage named 'nope'; the stages are shadows, sun_shadows, lighting"):
             r.stage("nope")
         with pytest.raises(PipelineError, match="two stages are named 'lighting'"):
             r.add_stage(type(r.stage("lighting"))())

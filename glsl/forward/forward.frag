@@ -1,7 +1,8 @@
 // ---------------------------------------------------------------------------------------
 // Forward lighting of blended objects (and, with OPAQUE, of everything under
 // pipeline=forward) by the exact model of docs/scene-format.md (RGB specular, every
-// light of the object's list, ESM shadows where the light has a map). Deferred lighting
+// light of the object's list and every directional light, ESM shadows where the light has
+// a map). Deferred lighting
 // cannot light what is not in the depth buffer (Engel, FMX 2011: "a separate lighting path
 // for blended objects, or order-independent transparency").
 //   WBOIT 0: o_color = (lit, opacity), blended over what is behind in back-to-front order.
@@ -11,6 +12,9 @@
 // ---------------------------------------------------------------------------------------
 #include "lighting.glsl"
 #include "shadow.glsl"
+#if SUN_SHADOWS
+#include "cascades.glsl"
+#endif
 
 uniform vec3 u_albedo;
 uniform vec3 u_specular;
@@ -23,6 +27,11 @@ uniform sampler2D s_lights;   // RGBA32F, LIGHT_TEXELS texels a light, PER_ROW l
 uniform int u_first;
 uniform int u_count;
 uniform float u_bias;
+uniform int u_sun_count;              // directional lights (lighting/sun.frag's arrays)
+uniform vec3 u_sun_dir[MAX_SUNS];     // unit direction of travel, world
+uniform vec3 u_sun_color[MAX_SUNS];
+uniform int u_sun_shadow[MAX_SUNS];   // index among the shadowed suns, or -1
+uniform int u_sun_layer[MAX_SUNS];
 
 in vec3 v_position;
 in vec3 v_normal;
@@ -62,6 +71,15 @@ void main() {
             vis = shadow_visibility(l, length(l) / t0.w, int(t4.w));
         }
         lit += vis * t.diffuse * t4.rgb * (albedo + t.specular * u_specular);
+    }
+    for (int i = 0; i < u_sun_count; ++i) {
+        LightTerms t;
+        if (!sun_terms(p, n, u_power, u_sun_dir[i], t)) continue;
+        float vis = 1.0;
+#if SUN_SHADOWS
+        if (u_sun_shadow[i] >= 0) vis = cascade_visibility(p, n, v_depth, u_sun_shadow[i], u_sun_layer[i]);
+#endif
+        lit += vis * t.diffuse * u_sun_color[i] * (albedo + t.specular * u_specular);
     }
 #if WBOIT
     float a = u_opacity;

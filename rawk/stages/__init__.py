@@ -14,18 +14,21 @@ from .lighting import LightingStage
 from .resolve import ResolveStage
 from .shadows import ShadowStage
 from .skin import SkinStage
+from .sun import SunShadowStage
 from .table import stage_table
-from .slots import HDR, LAYOUTS, MATERIAL_ID, Batch, ShadowMaps, gbuffer_defines, radiance_target
+from .slots import (HDR, LAYOUTS, MATERIAL_ID, Batch, ShadowMaps, SunShadows, gbuffer_defines,
+                    radiance_target)
 from .transparent import ForwardStage, TransparentStage
 
 
 def default_stages() -> list[Stage]:
     # ForwardStage replaces geometry, lighting, resolve and skin under pipeline=forward.
-    return [GeometryStage(), ShadowStage(), LightingStage(), ResolveStage(), ForwardStage(),
-            SkinStage(), TransparentStage(), BloomStage(), DisplayStage(), AntiAliasStage()]
+    return [GeometryStage(), ShadowStage(), SunShadowStage(), LightingStage(), ResolveStage(),
+            ForwardStage(), SkinStage(), TransparentStage(), BloomStage(), DisplayStage(),
+            AntiAliasStage()]
 
 
-__all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FrameIO", "View", "ShadowMaps", "Batch",
+__all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FrameIO", "View", "ShadowMaps", "SunShadows", "Batch",
            "HDR", "LAYOUTS", "MATERIAL_ID", "gbuffer_defines", "radiance_target", "default_stages", "stage_table",
-           "GeometryStage", "ShadowStage", "LightingStage", "ResolveStage", "ForwardStage", "SkinStage",
+           "GeometryStage", "ShadowStage", "SunShadowStage", "LightingStage", "ResolveStage", "ForwardStage", "SkinStage",
            "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]

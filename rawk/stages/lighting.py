@@ -10,7 +10,7 @@ import numpy as np
 from ..errors import SettingsError
 from .base import Stage, Target
 from .compute import ComputeLights, calibrated_light_path, light_path
-from .slots import gbuffer_defines, normal_samplers
+from .slots import gbuffer_defines, normal_samplers, sun_defines, sun_groups, sun_uniforms
 from .tiled import CONE_VEC4S, VEC4S, TiledLights, block_lights, cone_block_lights, has_cones
 
 
@@ -39,7 +39,7 @@ class LightingStage(Stage):
         return (*normal_samplers(settings).values(), "depth", "zbuffer")
 
     def optional_reads(self, settings):
-        return ("shadows",)
+        return ("shadows", "sun_shadows")
 
     def writes(self, settings):
         out = {"light": Target(settings.light_buffer)}
@@ -61,6 +61,35 @@ class LightingStage(Stage):
             path = "gs"                         # light_fragments() counts the boxes' fragments
         io.stats["light_path"] = path
         self.run_path(io, path, io.value("shadows"))
+        if not self.count_pixels:               # light_fragments() counts the boxes only
+            self._sun_pass(io)
+
+    def _sun_pass(self, io) -> None:
+        """Every directional light added onto the light buffer in one full-screen pass (one
+        per sun_groups() group), the shadowed ones with their cascades."""
+        suns = io.scene.directional_lights()
+        if not suns:
+            return
+        s, view, ctx = io.settings, io.view, io.ctx
+        maps = io.value("sun_shadows")
+        fbo = io.framebuffer(["light", "light.specular"] if s.specular == "rgb" else ["light"])
+        fbo.use()
+        ctx.disable(moderngl.DEPTH_TEST)
+        ctx.enable(moderngl.BLEND)
+        ctx.blend_equation = moderngl.FUNC_ADD
+        ctx.blend_func = moderngl.ONE, moderngl.ONE
+        for group in sun_groups(suns):
+            shadowed = maps is not None and any(id(l) in maps.layers for l in group)
+            prog = io.programs.get("fullscreen.vert", "lighting/sun.frag", defines={
+                "SPECULAR_RGB": s.specular == "rgb", "SHADOWS": shadowed, **sun_defines(),
+                **gbuffer_defines(s)})
+            io.bind(prog, s_depth="depth", **normal_samplers(s))
+            io.uniforms(prog, u_viewport=(view.width, view.height), **view.view_uniforms())
+            sun_uniforms(io, prog, group, view.view[:3, :3], np.linalg.inv(view.view),
+                         maps if shadowed else None, s)
+            io.fullscreen(prog)
+        ctx.disable(moderngl.BLEND)
+        io.stats["sun_lights"] = len(suns)
 
     def run_path(self, io, path: str, shadows) -> None:
         """This frame's light buffer by ``path`` (gs, fullscreen, tiled or compute), with

@@ -8,7 +8,8 @@ Well-known slots (by the built-in stages; a custom stage may read any of them):
   attachment (stencil = material id), ``gbuffer.normal`` / ``gbuffer.albedo`` /
   ``gbuffer.specular`` in the layout :data:`LAYOUTS` names (decode them with
   glsl/include/gbuffer.glsl and :func:`gbuffer_defines`), ``gbuffer.instance`` R32I;
-- ``shadows`` a :class:`ShadowMaps` value; ``light`` (and ``light.specular``) the light
+- ``shadows`` a :class:`ShadowMaps` value; ``sun_shadows`` a :class:`SunShadows` value;
+  ``light`` (and ``light.specular``) the light
   buffer; ``hdr`` RGBA32F linear radiance; ``post`` radiance after post effects; ``color``
   RGBA8 display-ready.
 """
@@ -19,7 +20,9 @@ from typing import Callable
 
 import moderngl
 
-from .base import Target, Value
+import numpy as np
+
+from .base import Target, Value, members
 
 # Material ids in the stencil and in gbuffer.albedo.a (exact in fp16 and as an 8-bit code:
 # at most 255). 0 is also what the stencil is cleared to, so pixels that hit nothing read as
@@ -97,3 +100,87 @@ class ShadowMaps:
         io.bind(program, s_shadow=self.texture)
         io.uniforms(program, u_shadow_res=float(self.resolution), u_esm_k=settings.shadow.esm_k,
                     u_bias=settings.shadow.bias, u_view_to_world=io.view.view[:3, :3].T)
+
+
+SUN_SHADOWS = Value("SunShadows")
+# Directional lights one sun pass (and the forward shader) lights, and how many of them
+# may be shadowed (glsl/include/cascades.glsl's arrays).
+MAX_SUNS = 16
+MAX_SHADOWED_SUNS = 4
+MAX_CASCADES = 4
+
+
+@dataclass
+class SunShadows:
+    """The ``sun_shadows`` slot: the cascades of every shadowed directional light, layers of
+    one 2D array texture of depths along the light over the scene's depth range
+    (glsl/include/cascades.glsl samples it). ``layers`` maps ``id(light)`` to its first
+    layer (``cascades`` layers a light, in the order of ``matrices``)."""
+    texture: moderngl.TextureArray
+    resolution: int
+    cascades: int
+    ends: tuple           # view depth where each cascade ends, nearest first
+    texels: tuple         # world size of a texel of each cascade
+    matrices: dict        # id(light) -> (cascades, 4, 4) world -> cascade clip (z: [-1, 1] over the range)
+    layers: dict          # id(light) -> first layer
+
+    def uniforms(self, io, program, settings, suns, to_world) -> None:
+        """Bind the maps and set cascades.glsl's uniforms on ``program`` for ``suns`` (the
+        shadowed ones among them, in order), shading in the space ``to_world`` (4x4) maps
+        to world space."""
+        io.bind(program, s_sun_shadow=self.texture)
+        pad = lambda v: tuple(v) + (v[-1],) * (MAX_CASCADES - len(v))
+        mats = [np.eye(4)] * (MAX_SHADOWED_SUNS * MAX_CASCADES)
+        shadowed = [l for l in suns if id(l) in self.matrices]
+        for k, light in enumerate(shadowed):
+            for c, m in enumerate(self.matrices[id(light)]):
+                mats[k * MAX_CASCADES + c] = m @ to_world
+        io.uniforms(program, u_sun_res=float(self.resolution), u_sun_cascades=self.cascades,
+                    u_sun_ends=pad(self.ends), u_sun_texel=pad(self.texels),
+                    u_sun_bias=settings.sun.bias, u_esm_k=settings.shadow.esm_k)
+        member = members(program).get("u_cascade")
+        if member is not None:
+            member.write(np.ascontiguousarray(np.transpose(mats, (0, 2, 1)), np.float32).tobytes())
+
+
+def sun_defines() -> dict[str, int]:
+    """The array sizes of glsl/lighting/sun.frag and glsl/include/cascades.glsl."""
+    return {"MAX_SUNS": MAX_SUNS, "MAX_SHADOWED_SUNS": MAX_SHADOWED_SUNS, "MAX_CASCADES": MAX_CASCADES}
+
+
+def sun_groups(suns) -> list[list]:
+    """``suns`` in order, in groups one pass lights: at most MAX_SUNS, MAX_SHADOWED_SUNS of
+    them shadowed."""
+    groups: list[list] = [[]]
+    for light in suns:
+        group = groups[-1]
+        if len(group) == MAX_SUNS or (light.shadows and sum(l.shadows for l in group) == MAX_SHADOWED_SUNS):
+            groups.append(group := [])
+        group.append(light)
+    return groups if groups[0] else []
+
+
+def sun_uniforms(io, program, suns, rotation, to_world, sun_shadows, settings) -> None:
+    """The uniforms of a pass lighting ``suns`` (one of :func:`sun_groups`): directions of
+    travel turned by ``rotation`` (3x3, world -> the shading space), colour * intensity,
+    each shadowed one's index and first layer in ``sun_shadows`` (None: none is shadowed),
+    whose cascades are set up for the shading space ``to_world`` (4x4) maps to world."""
+    dirs = np.zeros((MAX_SUNS, 3), np.float32)
+    colors = np.zeros((MAX_SUNS, 3), np.float32)
+    shadow = np.full(MAX_SUNS, -1, np.int32)
+    layer = np.zeros(MAX_SUNS, np.int32)
+    k = 0
+    for i, light in enumerate(suns):
+        dirs[i] = rotation @ np.asarray(light.direction, np.float64)
+        colors[i] = np.asarray(light.color, np.float64) * light.intensity
+        if sun_shadows is not None and id(light) in sun_shadows.layers:
+            shadow[i], layer[i] = k, sun_shadows.layers[id(light)]
+            k += 1
+    table = members(program)
+    for name, data in (("u_sun_dir", dirs), ("u_sun_color", colors), ("u_sun_shadow", shadow),
+                       ("u_sun_layer", layer)):
+        if name in table:
+            table[name].write(data.tobytes())
+    io.uniforms(program, u_sun_count=len(suns))
+    if sun_shadows is not None:
+        sun_shadows.uniforms(io, program, settings, suns, to_world)

@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import ContextError
 from ..gpu_scene import light_cone
 from .base import OVER, Stage, Target
-from .slots import HDR, MATERIAL_ID
+from .slots import HDR, MATERIAL_ID, MAX_SHADOWED_SUNS, MAX_SUNS, sun_defines, sun_groups, sun_uniforms
 
 TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map (the first two
              # with a spot's cone, cos inner and cos outer, in w), colour + layer
@@ -42,7 +42,7 @@ class TransparentStage(Stage):
         return ("zbuffer",)
 
     def optional_reads(self, settings):
-        return ("shadows",)
+        return ("shadows", "sun_shadows")
 
     def writes(self, settings):
         # Drawn over "hdr" as it is (blending, not a copy); WBOIT's two sums are its own.
@@ -131,7 +131,23 @@ class TransparentStage(Stage):
                     u_ambient=tuple(io.scene.ambient),
                     u_shadow_res=float(shadows.resolution if shadows else 1), u_esm_k=s.shadow.esm_k,
                     u_bias=s.shadow.bias)
+        groups = sun_groups(io.scene.directional_lights())
+        if len(groups) > 1:
+            raise ContextError(f"forward shading ({self.name}) lights at most {MAX_SUNS} directional "
+                               f"lights, {MAX_SHADOWED_SUNS} of them shadowed; this scene has "
+                               f"{len(io.scene.directional_lights())}: fewer, or pipeline=prepass "
+                               "without transparent materials")
+        to_world = np.eye(4)
+        to_world[:3, 3] = eye
+        sun_uniforms(io, prog, groups[0] if groups else [], np.eye(3), to_world,
+                     io.value("sun_shadows"), s)
         return ranges
+
+    @staticmethod
+    def _defines(io, **defines) -> dict:
+        """The forward shader's defines for this frame."""
+        return {**defines, "PER_ROW": PER_ROW, "LIGHT_TEXELS": TEXELS, **sun_defines(),
+                "SUN_SHADOWS": io.value("sun_shadows") is not None}
 
     @staticmethod
     def _draw(io, prog, items, ranges, opacity: float | None = None) -> None:
@@ -157,7 +173,7 @@ class TransparentStage(Stage):
             else:
                 items.sort(key=lambda it: -np.linalg.norm(it.sphere[:3] - eye))
         prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
-                               defines={"WBOIT": wboit, "OPAQUE": False, "PER_ROW": PER_ROW, "LIGHT_TEXELS": TEXELS})
+                               defines=self._defines(io, WBOIT=wboit, OPAQUE=False))
         ranges = self._begin(io, prog, items)
         if wboit:
             for slot, value in (("wboit.accum", (0.0, 0.0, 0.0, 1.0)), ("wboit.weight", (0.0,) * 4)):
@@ -199,7 +215,7 @@ class ForwardStage(TransparentStage):
         return ()
 
     def optional_reads(self, settings):
-        return ("shadows",)
+        return ("shadows", "sun_shadows")
 
     def writes(self, settings):
         return {"hdr": HDR, "depth": Target("r32f"), "zbuffer": Target("depth24s8")}
@@ -221,7 +237,7 @@ class ForwardStage(TransparentStage):
             if batch.prepare is not None:
                 batch.prepare()
         prog = io.programs.get("forward/forward.vert", "forward/forward.frag",
-                               defines={"WBOIT": False, "OPAQUE": True, "PER_ROW": PER_ROW, "LIGHT_TEXELS": TEXELS})
+                               defines=self._defines(io, WBOIT=False, OPAQUE=True))
         ranges = self._begin(io, prog, items)
         fbo.use()
         ctx.enable(moderngl.DEPTH_TEST)

@@ -1,0 +1,39 @@
+// ---------------------------------------------------------------------------------------
+// Cascaded shadow maps of directional lights (rawk/stages/sun.py): a receiver at view depth
+// `depth` is looked up in the first cascade that ends past it (beyond the last it is lit),
+// moved along its normal by u_sun_bias texels of that cascade, with shadow.glsl's ESM over
+// four texels blended bilinearly; z and d are depths over the scene's range along the light.
+// Uniforms: rawk.stages.slots.SunShadows.uniforms.
+// ---------------------------------------------------------------------------------------
+#include "shadow.glsl"
+
+uniform sampler2DArray s_sun_shadow;
+uniform float u_sun_res;
+uniform int u_sun_cascades;
+uniform vec4 u_sun_ends;      // view depth where each cascade ends
+uniform vec4 u_sun_texel;     // world size of one texel of each cascade
+uniform float u_sun_bias;     // normal offset, in texels of the receiver's cascade
+uniform mat4 u_cascade[MAX_SHADOWED_SUNS * MAX_CASCADES];   // shading space -> cascade clip
+
+// p, n: the receiver and its unit normal in the shading space; shadow: the light's index
+// among this pass's shadowed suns; first_layer: its first cascade's layer.
+float cascade_visibility(vec3 p, vec3 n, float depth, int shadow, int first_layer) {
+    int c = 0;
+    while (c < u_sun_cascades && !(depth < u_sun_ends[c])) ++c;
+    if (c >= u_sun_cascades) return 1.0;
+    vec4 q = u_cascade[shadow * MAX_CASCADES + c] * vec4(p + n * (u_sun_bias * u_sun_texel[c]), 1.0);
+    vec2 st = (q.xy * 0.5 + 0.5) * u_sun_res - 0.5;      // texel centres on integers
+    float z = clamp(q.z * 0.5 + 0.5, 0.0, 1.0);
+    vec2 i0 = floor(st);
+    vec2 w = st - i0;
+    int last = int(u_sun_res) - 1;
+    float v = 0.0;
+    for (int dy = 0; dy < 2; ++dy) {
+        for (int dx = 0; dx < 2; ++dx) {
+            ivec2 t = clamp(ivec2(i0) + ivec2(dx, dy), ivec2(0), ivec2(last));
+            float d = texelFetch(s_sun_shadow, ivec3(t, first_layer + c), 0).r;
+            v += (dx == 1 ? w.x : 1.0 - w.x) * (dy == 1 ? w.y : 1.0 - w.y) * esm(z, d);
+        }
+    }
+    return v;
+}
