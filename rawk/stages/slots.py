@@ -123,6 +123,7 @@ class SunShadows:
     texels: tuple         # world size of a texel of each cascade
     matrices: dict        # id(light) -> (cascades, 4, 4) world -> cascade clip (z: [-1, 1] over the range)
     layers: dict          # id(light) -> first layer
+    depth_ranges: dict    # id(light) -> the world length along the light stored depths span
 
     def uniforms(self, io, program, settings, suns, to_world) -> None:
         """Bind the maps and set cascades.glsl's uniforms on ``program`` for ``suns`` (the
@@ -131,16 +132,21 @@ class SunShadows:
         io.bind(program, s_sun_shadow=self.texture)
         pad = lambda v: tuple(v) + (v[-1],) * (MAX_CASCADES - len(v))
         mats = [np.eye(4)] * (MAX_SHADOWED_SUNS * MAX_CASCADES)
+        # ESM's k is per unit of the cascade's width (2 half sides = texels x resolution), as a
+        # cube map's is per unit of its light's extent: stored depths span depth_ranges.
+        ks = np.zeros(MAX_SHADOWED_SUNS * MAX_CASCADES, np.float32)
         shadowed = [l for l in suns if id(l) in self.matrices]
         for k, light in enumerate(shadowed):
             for c, m in enumerate(self.matrices[id(light)]):
                 mats[k * MAX_CASCADES + c] = m @ to_world
+                ks[k * MAX_CASCADES + c] = (settings.shadow.esm_k * self.depth_ranges[id(light)]
+                                            / (self.texels[c] * self.resolution))
         io.uniforms(program, u_sun_res=float(self.resolution), u_sun_cascades=self.cascades,
-                    u_sun_ends=pad(self.ends), u_sun_texel=pad(self.texels),
-                    u_sun_bias=settings.sun.bias, u_esm_k=settings.shadow.esm_k)
-        member = members(program).get("u_cascade")
-        if member is not None:
-            member.write(np.ascontiguousarray(np.transpose(mats, (0, 2, 1)), np.float32).tobytes())
+                    u_sun_ends=pad(self.ends), u_sun_texel=pad(self.texels), u_sun_bias=settings.sun.bias)
+        table = members(program)
+        for name, data in (("u_cascade", np.transpose(mats, (0, 2, 1))), ("u_sun_k", ks)):
+            if name in table:
+                table[name].write(np.ascontiguousarray(data, np.float32).tobytes())
 
 
 def sun_defines() -> dict[str, int]:

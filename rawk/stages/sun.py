@@ -12,8 +12,10 @@ each shadowed by an orthographic map along the light.
   moving the camera moves the map by whole texels and shadow edges stay where they are.
 * Depth: along the light over the scene's extent along it (every item's bounding sphere),
   the same for every cascade, stored in ``shadow.bits`` over that range and looked up with
-  ESM (``shadow.esm_k``, glsl/include/cascades.glsl) as the cube maps are; the nearest
-  occluder is kept by MIN blending, both faces of every opaque part drawn.
+  ESM (glsl/include/cascades.glsl) as the cube maps are, ``shadow.esm_k`` per unit of the
+  cascade's width (a cube map's is per unit of its light's extent), so a cascade's shadows
+  darken within ln(2)/k of its width behind the occluder; the nearest occluder is kept by
+  MIN blending, both faces of every opaque part drawn.
 * Cached: a cascade is drawn again only when its box, its light or an item in its box changed.
 
 Its GPU time is its own (``sun_shadows``); the light pass and the forward shaders read the
@@ -169,13 +171,14 @@ class SunShadowStage(Stage):
         opaque = io.gpu.opaque(MATERIAL_ID)
         spheres = np.array([it.sphere for it in io.gpu.items], np.float64).reshape(-1, 4)
         prog = io.programs.get("shadows/sun.vert", "shadows/sun.frag")
-        matrices, layers, drawn, ends, texels = {}, {}, 0, (), ()
+        matrices, layers, ranges, drawn, ends, texels = {}, {}, {}, 0, (), ()
         for k, light in enumerate(suns):
             frame = light_frame(light.direction)
             ends, boxes, z_range = cascade_boxes(view, frame, spheres, s.cascades, s.split,
                                                  s.resolution, s.bias)
             texels = tuple(2.0 * b[2] / s.resolution for b in boxes)
             layers[id(light)] = k * s.cascades
+            ranges[id(light)] = z_range[1] - z_range[0]
             matrices[id(light)] = np.array([cascade_matrix(frame, b, z_range) for b in boxes])
             local = opaque.spheres[:, :3] @ frame[:2].T if len(opaque.items) else np.zeros((0, 2))
             for c, box in enumerate(boxes):
@@ -191,7 +194,7 @@ class SunShadowStage(Stage):
                 self._signatures[layer] = signature
                 drawn += 1
         io.put("sun_shadows", SunShadows(self.texture, s.resolution, s.cascades, ends, texels,
-                                         matrices, layers))
+                                         matrices, layers, ranges))
         io.stats.update(sun_cascades_rendered=drawn, sun_shadow_bytes=self.nbytes)
 
     def _draw(self, io, prog, layer: int, matrix: np.ndarray, items) -> None:
