@@ -138,12 +138,13 @@ class ShadowSettings(_Group):
         "measured fastest on this GPU.", presets="auto", choices=("gs", "vs", "sixpass", "auto"))
     resolution: int = option("Cube face size in texels.", presets={"fast": 256, "balanced": 512,
                              "reference": 1024}, lo=16, hi=4096, type=int)
-    bits: int = option("Stored distance precision: 16 (UNORM16 linear distance) or 32 (float).",
+    bits: int = option("Stored distance precision: 16 (UNORM16 linear distance) or 32 (float); "
+                       "cascaded sun maps store their depths the same way.",
                        presets={"fast": 16, "balanced": 16, "reference": 32}, choices=(16, 32), type=int)
     esm_k: float = option(
         "ESM sharpness k in clamp(2 - exp(k (z - d)), 0, 1), z and d in units of the light's "
-        "extent: fully dark ln(2)/k behind the occluder. Evaluated on the difference, so no k "
-        "overflows.", presets={"fast": 40.0, "balanced": 80.0, "reference": 160.0}, lo=1.0, hi=500.0,
+        "extent (of the cascade's width for a sun): fully dark ln(2)/k behind the occluder. "
+        "Evaluated on the difference, so no k overflows.", presets={"fast": 40.0, "balanced": 80.0, "reference": 160.0}, lo=1.0, hi=500.0,
         type=float)
     bias: float = option("Receiver offset along its normal, in shadow-map texels at its distance.",
                          presets=1.5, lo=0.0, hi=16.0, type=float)
