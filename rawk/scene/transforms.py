@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 from pyrr import matrix33
 
-from rawk.scene.values import Field, FieldError, Invalid, Vec3, finite, show_value, vector
+from rawk.scene.values import (FLOAT32_MAX, Field, FieldError, Invalid, Vec3, finite, show_value,
+                               vector)
 
 
 def euler_matrix(degrees_xyz=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -30,7 +31,8 @@ def _scale(value: Any) -> Vec3:
     return s
 
 
-_non_zero = {"type": "number", "not": {"const": 0}}
+# As finite() checks: float32's range (the GPU's), without zero.
+_non_zero = {"type": "number", "minimum": -FLOAT32_MAX, "maximum": FLOAT32_MAX, "not": {"const": 0}}
 _scale.schema = {"anyOf": [_non_zero, {"type": "array", "items": _non_zero,
                                        "minItems": 3, "maxItems": 3}]}
 
