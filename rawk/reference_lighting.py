@@ -1,7 +1,8 @@
 """The exact lighting and shadow model of rawk.reference (docs/scene-format.md), in float64:
 the scene's triangles and lights, the shading inputs where a ray hits a surface, and there
-each light's ellipsoidal attenuation, N·L and Blinn-Phong lobe, with shadows by a ray cast to
-the light's centre.
+each local light's ellipsoidal attenuation (times a spot's cone factor), N·L and Blinn-Phong
+lobe, with shadows by a ray cast to the light's centre; each directional light's N·L and
+lobe, with shadows by a ray cast along the light to infinity.
 """
 from __future__ import annotations
 
@@ -107,17 +108,34 @@ class Lights:
     colour: np.ndarray      # (L, 3) colour × intensity
     reach: np.ndarray       # (L,) largest radius: the bounding sphere
     shadows: np.ndarray     # (L,) bool
+    cone: np.ndarray        # (L, 2) a spot's (cos inner, cos outer); NaN for other lights
 
     @classmethod
     def of(cls, lights: tuple[Light, ...]) -> Lights:
-        lights = [light for light in lights if light.intensity > 0 and any(light.color)]
+        """The local lights (not directional ones) that give any light."""
+        lights = [light for light in lights
+                  if light.intensity > 0 and any(light.color) and not light.directional]
         radii = np.array([light.radii for light in lights]).reshape(-1, 3)
         rotations = np.array([light.rotation_matrix() for light in lights]).reshape(-1, 3, 3)
         return cls(np.array([light.position for light in lights]).reshape(-1, 3),
                    rotations.transpose(0, 2, 1) / radii[:, :, None],
                    np.array([np.multiply(light.color, light.intensity)
                              for light in lights]).reshape(-1, 3),
-                   radii.max(axis=1), np.array([light.shadows for light in lights], bool))
+                   radii.max(axis=1), np.array([light.shadows for light in lights], bool),
+                   np.array([getattr(light, "cone", (np.nan, np.nan))
+                             for light in lights], np.float64).reshape(-1, 2))
+
+
+def cone_factor(u: np.ndarray, d2: np.ndarray, cone: np.ndarray) -> np.ndarray:
+    """A spot's smoothstep(cos outer, cos inner, cos θ) at unit-sphere coordinates ``u``
+    (the spot's axis is its frame's z, so cos θ = u_z / |u|); 1 at the apex and where
+    ``cone`` is NaN (not a spot); equal edges are a hard edge, 1 from cos outer on."""
+    inner, outer = cone[:, 0], cone[:, 1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.where(d2 > 0, u[:, 2] / np.sqrt(d2), 1.0)
+        s = np.clip((cos - outer) / (inner - outer), 0.0, 1.0)
+    smooth = np.where(inner > outer, s * s * (3.0 - 2.0 * s), (cos >= outer).astype(np.float64))
+    return np.where(np.isnan(outer) | ~(d2 > 0), 1.0, smooth)
 
 
 # --------------------------------------------------------------------------- shading
@@ -208,7 +226,7 @@ def light_sums(s: Surface, lights: Lights, caster: Caster,
             u = offsets @ lights.to_unit[ids].transpose(0, 2, 1)    # rows: diag(1/r) Rᵀ (p − c)
             d2 = (u * u).sum(axis=2)
         li, p = np.nonzero(d2 < 1.0)            # only pixels inside each light's ellipsoid
-        att = (1.0 - d2[li, p]) ** 2
+        att = (1.0 - d2[li, p]) ** 2 * cone_factor(u[li, p], d2[li, p], lights.cone[ids[li]])
         li = ids[li]
 
         to_light = lights.centre[li] - s.points[p]
@@ -243,10 +261,31 @@ def light_sums(s: Surface, lights: Lights, caster: Caster,
     return diffuse, specular
 
 
+def sun_sums(s: Surface, light: Light, caster: Caster,
+             offset: float) -> tuple[np.ndarray, np.ndarray]:
+    """A directional light's max(N·L, 0)·Vis·C and its lobe-weighted sum at each point: Att
+    = 1, L = −direction, Vis by a ray cast along L to infinity."""
+    l = -np.asarray(light.direction, np.float64)
+    n_dot_l = s.normals @ l
+    weight = np.maximum(n_dot_l, 0.0)
+    h = l + s.views
+    h_len = np.linalg.norm(h, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n_dot_h = np.where(h_len > 0, np.einsum("ij,ij->i", s.normals, h) / h_len, 0.0)
+    lobe = np.maximum(n_dot_h, 0.0) ** s.power
+    if light.shadows:
+        cast = np.flatnonzero(n_dot_l > 0)
+        origins = s.points[cast] + offset * s.normals[cast]
+        blocked = caster.first_hit(origins, np.broadcast_to(l, origins.shape), 0.0, np.inf)[0]
+        weight[cast[blocked >= 0]] = 0.0
+    colour = np.multiply(light.color, light.intensity)
+    return weight[:, None] * colour, (weight * lobe)[:, None] * colour
+
+
 def shade(scene: Scene, s: Surface, tiles: np.ndarray, caster: Caster,
           offset: float) -> tuple[np.ndarray, np.ndarray]:
     """Radiance of the exact model at each surface point, and its diffuse part (what skin
-    scatters); lights are culled per screen tile."""
+    scatters); local lights are culled per screen tile, directional ones reach every point."""
     lights = Lights.of(scene.lights)
     light_diffuse, light_specular = np.zeros_like(s.points), np.zeros_like(s.points)
     if len(lights.centre):
@@ -254,6 +293,11 @@ def shade(scene: Scene, s: Surface, tiles: np.ndarray, caster: Caster,
         for sel in np.split(order, np.flatnonzero(np.diff(tiles[order])) + 1):
             light_diffuse[sel], light_specular[sel] = light_sums(s.subset(sel), lights, caster,
                                                                  offset)
+    for light in scene.lights:
+        if light.directional and light.intensity > 0 and any(light.color) and len(s.points):
+            diffuse, specular = sun_sums(s, light, caster, offset)
+            light_diffuse += diffuse
+            light_specular += specular
     diffuse = light_diffuse * s.albedo
     ambient = np.asarray(scene.ambient) * s.albedo * s.occlusion[:, None] + s.emission
     return ambient + diffuse + light_specular * s.specular, diffuse

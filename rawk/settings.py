@@ -138,12 +138,13 @@ class ShadowSettings(_Group):
         "measured fastest on this GPU.", presets="auto", choices=("gs", "vs", "sixpass", "auto"))
     resolution: int = option("Cube face size in texels.", presets={"fast": 256, "balanced": 512,
                              "reference": 1024}, lo=16, hi=4096, type=int)
-    bits: int = option("Stored distance precision: 16 (UNORM16 linear distance) or 32 (float).",
+    bits: int = option("Stored distance precision: 16 (UNORM16 linear distance) or 32 (float); "
+                       "cascaded sun maps store their depths the same way.",
                        presets={"fast": 16, "balanced": 16, "reference": 32}, choices=(16, 32), type=int)
     esm_k: float = option(
         "ESM sharpness k in clamp(2 - exp(k (z - d)), 0, 1), z and d in units of the light's "
-        "extent: fully dark ln(2)/k behind the occluder. Evaluated on the difference, so no k "
-        "overflows.", presets={"fast": 40.0, "balanced": 80.0, "reference": 160.0}, lo=1.0, hi=500.0,
+        "extent (of the cascade's width for a sun): fully dark ln(2)/k behind the occluder. "
+        "Evaluated on the difference, so no k overflows.", presets={"fast": 40.0, "balanced": 80.0, "reference": 160.0}, lo=1.0, hi=500.0,
         type=float)
     bias: float = option("Receiver offset along its normal, in shadow-map texels at its distance.",
                          presets=1.5, lo=0.0, hi=16.0, type=float)
@@ -153,6 +154,24 @@ class ShadowSettings(_Group):
     updates_per_frame: int = option(
         "Re-renders of existing maps allowed per frame (maps never rendered are always "
         "rendered).", presets={"fast": 4, "balanced": 8, "reference": 4096}, lo=0, hi=4096, type=int)
+
+
+@dataclass(frozen=True)
+class SunSettings(_Group):
+    """Cascaded shadow maps of shadowed directional lights (practical splits, Zhang et al.
+    2006; bounding-sphere cascades snapped to their texels, Valient 2008), filtered by ESM
+    as the cube maps are (`shadow.esm_k`, `shadow.bits`)."""
+    cascades: int = option(
+        "Cascades per shadowed directional light: the view depths from the near plane to the "
+        "scene's far side are split into this many slices, each in its own square map.",
+        presets={"fast": 2, "balanced": 3, "reference": 4}, lo=1, hi=4, type=int)
+    split: float = option(
+        "Split scheme λ: slice i of N ends at λ n (f/n)^(i/N) + (1 − λ)(n + (f − n) i/N), "
+        "1 logarithmic, 0 uniform.", presets=0.75, lo=0.0, hi=1.0, type=float)
+    resolution: int = option("Side of each cascade's map in texels.", presets={
+        "fast": 512, "balanced": 1024, "reference": 2048}, lo=64, hi=4096, type=int)
+    bias: float = option("Receiver offset along its normal, in texels of its cascade.",
+                         presets=1.5, lo=0.0, hi=16.0, type=float)
 
 
 @dataclass(frozen=True)
@@ -201,9 +220,10 @@ class DisplaySettings(_Group):
 
 # group attribute -> (class, key prefix). Lighting and display knobs are top-level keys
 # (`specular`, `tonemap`, `aa`), as scene files and --set spell them (docs/scene-format.md).
-_GROUPS = {"lighting": LightingSettings, "shadow": ShadowSettings, "sss": SkinSettings,
-           "bloom": BloomSettings, "display": DisplaySettings}
-_PREFIX = {"lighting": "", "shadow": "shadow.", "sss": "sss.", "bloom": "bloom.", "display": ""}
+_GROUPS = {"lighting": LightingSettings, "shadow": ShadowSettings, "sun": SunSettings,
+           "sss": SkinSettings, "bloom": BloomSettings, "display": DisplaySettings}
+_PREFIX = {"lighting": "", "shadow": "shadow.", "sun": "sun.", "sss": "sss.", "bloom": "bloom.",
+           "display": ""}
 # Dotted user-facing key -> (group attribute, field name).
 _KEYS: dict[str, tuple[str, str]] = {}
 for _group, _cls in _GROUPS.items():
@@ -221,6 +241,7 @@ class Settings:
     preset: str = "balanced"
     lighting: LightingSettings = field(default_factory=LightingSettings)
     shadow: ShadowSettings = field(default_factory=ShadowSettings)
+    sun: SunSettings = field(default_factory=SunSettings)
     sss: SkinSettings = field(default_factory=SkinSettings)
     bloom: BloomSettings = field(default_factory=BloomSettings)
     display: DisplaySettings = field(default_factory=DisplaySettings)

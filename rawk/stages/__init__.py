@@ -14,7 +14,9 @@ from .lighting import LightingStage
 from .resolve import ResolveStage
 from .shadows import ShadowStage
 from .skin import ScatterStage, SkinStage, scatter_stages
-from .slots import HDR, LAYOUTS, MATERIAL_ID, Batch, ShadowMaps, gbuffer_defines, radiance_target
+from .slots import (HDR, LAYOUTS, MATERIAL_ID, Batch, ShadowMaps, SunShadows, gbuffer_defines,
+                    radiance_target)
+from .sun import SunShadowStage
 from .table import stage_table
 from .transparent import ForwardStage, TransparentStage
 
@@ -23,12 +25,13 @@ def default_stages() -> list[Stage]:
     # ForwardStage replaces geometry, lighting, resolve and the scattering passes under
     # pipeline=forward. scatter_stages(): one ScatterStage per screen-space kind of
     # rawk/materials.py (skin, marble), each named after its kind.
-    return [GeometryStage(), ShadowStage(), LightingStage(), ResolveStage(), ForwardStage(),
-            *scatter_stages(), TransparentStage(), BloomStage(), DisplayStage(), AntiAliasStage()]
+    return [GeometryStage(), ShadowStage(), SunShadowStage(), LightingStage(), ResolveStage(),
+            ForwardStage(), *scatter_stages(), TransparentStage(), BloomStage(), DisplayStage(),
+            AntiAliasStage()]
 
 
-__all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FrameIO", "View", "ShadowMaps", "Batch",
+__all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FrameIO", "View", "ShadowMaps", "SunShadows", "Batch",
            "HDR", "LAYOUTS", "MATERIAL_ID", "gbuffer_defines", "radiance_target", "default_stages", "stage_table",
-           "GeometryStage", "ShadowStage", "LightingStage", "ResolveStage", "ForwardStage", "ScatterStage",
-           "SkinStage", "scatter_stages",
+           "GeometryStage", "ShadowStage", "SunShadowStage", "LightingStage", "ResolveStage", "ForwardStage",
+           "ScatterStage", "SkinStage", "scatter_stages",
            "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]
