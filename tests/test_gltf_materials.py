@@ -660,3 +660,39 @@ def test_scene_files_take_the_model_file_factors_and_refuse_the_maps(tmp_path):
     assert gold.constants()[1] == pytest.approx((1.0, 0.78, 0.34))
     with pytest.raises(rawk.SceneError, match="normal_map"):
         rawk.Scene.from_dict({"rawk_scene": 1, "materials": {"m": {"normal_map": "n.png"}}})
+
+
+def test_a_mask_textures_holes_let_a_suns_light_through_its_cascades(gl_ctx):
+    """The cut-out quad under a shadowed sun slanting towards -x: its shadow on the floor is
+    the checker's solid texels only, in the cascaded maps as in the reference's rays."""
+    material = rawk.Material(albedo=(1.0, 1.0, 1.0), texture=CHECKER, alpha_cutoff=0.5)
+    scene = rawk.Scene(camera=rawk.Camera(near=1.0, far=10.0, **OVER), ambient=(0.1, 0.1, 0.1))
+    scene.add_mesh(primitive("plane", size=[6.0, 6.0]), material=rawk.Material(albedo=(0.8, 0.8, 0.8)))
+    scene.add_mesh(primitive("plane", size=[1.0, 1.0]), material=material,
+                   transform=transform_matrix((0.0, 1.0, 0.0)))
+    direction = np.array([-2.0, -1.0, 0.0]) / np.sqrt(5.0)   # the shadow 2 m off the quad
+    scene.add_light(rawk.DirectionalLight(direction=tuple(direction), shadows=True))
+    w = 160
+    rays = pixel_rays(OVER["position"], OVER["target"], OVER["up"], OVER["fov_y"], w, w)
+    quad = OVER["position"] + (1.0 - 6.0) / rays[..., 1:2] * rays
+    on_quad, solid, off_quad = quad_texel(quad[..., 0], quad[..., 2], 0.08)
+    floor = OVER["position"] + (0.0 - 6.0) / rays[..., 1:2] * rays
+    cast = floor - direction * (1.0 / -direction[1])   # back along the light to y = 1
+    # 0.12 m off the texels' edges: ~7 texels of the floor's cascade (1.7 cm), where ESM
+    # (k per unit of the cascade's width, four taps) has let the edge's light back (seen: 3 %
+    # darker at 0.088 m, the cube maps' test needs 0.06).
+    in_shadow_plane, blocking, missing = quad_texel(cast[..., 0], cast[..., 2], 0.12)
+    on_floor = (np.abs(floor[..., 0]) < 2.95) & (np.abs(floor[..., 2]) < 2.95)
+    floor_seen = (off_quad | (on_quad & ~solid)) & on_floor
+    shadowed = floor_seen & in_shadow_plane & blocking
+    unshadowed = floor_seen & ((in_shadow_plane & ~blocking) | missing)
+    assert shadowed.sum() > 60 and unshadowed.sum() > 5000
+    lit = 0.8 * (0.1 + float(-direction @ np.array([0.0, 1.0, 0.0])))   # N·L = 1/sqrt(5)
+    with renderer(gl_ctx, w, w, **EXACT) as r:
+        gpu = r.render(scene, outputs=("hdr",))
+    ref = render_reference(scene, w, w)
+    for frame in (ref, gpu):
+        # Lit through the holes and beside the quad (ESM: within 2 %), dark behind its
+        # solid texels (ESM leaves at most 5 % of the light there).
+        np.testing.assert_allclose(frame.hdr[unshadowed], lit, rtol=0.02)
+        assert (frame.hdr[shadowed] - 0.08 <= 0.05 * (lit - 0.08)).all()

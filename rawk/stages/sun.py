@@ -207,9 +207,18 @@ class SunShadowStage(Stage):
         ctx.enable(moderngl.BLEND)
         ctx.blend_equation = moderngl.MIN
         io.uniforms(prog, u_cascade=matrix)
-        for item in items:
-            io.uniforms(prog, u_model=item.model)
-            io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
+        masked = io.programs.get("shadows/sun.vert", "shadows/sun.frag", defines={"MASK": 1})
+        io.uniforms(masked, u_cascade=matrix)
+        for item in items:   # culling is off: back faces cast too (single- or double-sided)
+            surface = item.surface
+            if surface is not None and surface.alpha_cutoff is not None:   # a cut-out's holes
+                io.bind(masked, s_texture=item.texture)
+                io.uniforms(masked, u_model=item.model, u_alpha=surface.alpha,
+                            u_alpha_cutoff=surface.alpha_cutoff, u_uv_base=surface.uv_base)
+                io.gpu.vao(masked, item.mesh).render(moderngl.TRIANGLES)
+            else:
+                io.uniforms(prog, u_model=item.model)
+                io.gpu.vao(prog, item.mesh).render(moderngl.TRIANGLES)
         ctx.blend_equation = moderngl.FUNC_ADD
         ctx.disable(moderngl.BLEND)
 
