@@ -48,8 +48,7 @@ def interleaved(renderers, scenes, frames: int, warmup: int = 2, touch=None) -> 
             if touch is not None:
                 touch(scene, i)
             r.draw(scene)
-            r.ctx.finish()
-            stages = r.pipeline.timers.collect_now()
+            stages = r.finish()     # waits for the GPU: this frame's own times
             if i >= warmup:
                 for k, v in stages.items():
                     out.setdefault(k, []).append(v)
