@@ -17,7 +17,7 @@ from PIL import Image, UnidentifiedImageError
 
 from rawk.errors import SceneError
 
-__all__ = ["OBJ_POLYGON_MAX", "precheck"]
+__all__ = ["OBJ_POLYGON_MAX", "gltf_tree", "precheck"]
 
 
 def precheck(path: Path, ext: str, max_triangles: int) -> None:
@@ -36,6 +36,12 @@ def precheck(path: Path, ext: str, max_triangles: int) -> None:
     if triangles > max_triangles:
         raise SceneError(f"declares {triangles:,} triangles, more than the limit of "
                          f"{max_triangles:,}")
+
+
+def gltf_tree(path: Path, ext: str) -> dict:
+    """The JSON of a glTF file (``ext`` ".gltf") or of a GLB's JSON chunk (".glb"), checked
+    to be glTF 2.0 without Draco; a SceneError otherwise."""
+    return _gltf_header(path, ext)
 
 
 def _gltf_header(path: Path, ext: str) -> dict:

@@ -260,17 +260,29 @@ class Scene(Versioned):
 
     @classmethod
     def for_model(cls, path: str | Path, ambient=(0.03, 0.03, 0.03)) -> Scene:
-        """A scene showing one model file: framed by :meth:`frame_camera` (fov 45°, 16:9)
-        and lit by a key, a fill and a rim point light scaled to the model's bounds. The
-        bounds leave out stray vertices far from the rest (past twice the extent of the
-        2nd-98th percentile box), and a flat model is seen from along its normal."""
+        """A scene showing one model file. Its camera is the file's first glTF camera
+        (:func:`rawk.gltf_extras.model_cameras`, given the model's bounds) where it has one,
+        else one framed by :meth:`frame_camera` (fov 45°, 16:9).
+        Its lights are the file's KHR_lights_punctual lights
+        (:func:`rawk.gltf_extras.model_lights`) where it has any, else a key, a fill and a rim
+        point light scaled to the model's bounds. The bounds leave out stray vertices far
+        from the rest (past twice the extent of the 2nd-98th percentile box), and a flat
+        model is seen from along its normal."""
+        from rawk.gltf_extras import model_cameras, model_lights
         check_text(path, "model file", SceneError)
         scene = cls(ambient=ambient)
         scene.add_mesh(path)
         bounds, view = scene._robust_view()
-        scene.camera = scene.frame_camera(fov_y=45.0, bounds=bounds, direction=view)
         centre, radius = _bounding_sphere(bounds)
         radius = max(radius, 1e-6 * max(1.0, float(np.abs(centre).max())))
+        cameras = model_cameras(path, bounds)
+        scene.camera = cameras[0] if cameras else \
+            scene.frame_camera(fov_y=45.0, bounds=bounds, direction=view)
+        lights = model_lights(path, bounds)
+        for light in lights:
+            scene.add_light(light)
+        if lights:
+            return scene
         # Each light sits 2 radii from the centre with a 4-radius volume, so the whole
         # bounding sphere is inside it; its intensity makes strength · albedo the radiance of
         # a surface at the centre facing it (the key: 0.8 albedo -> 0.8 radiance).
