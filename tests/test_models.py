@@ -18,6 +18,7 @@ from PIL import Image
 import rawk
 from rawk import meshes
 from rawk.errors import SceneError
+from rawk.gltf_extras import model_cameras
 from rawk.meshes import Part, load_mesh_file, primitive
 
 MODELS = Path("/usr/share/assimp/models")
@@ -83,8 +84,12 @@ def test_framed_render_is_plausible(render, rel):
     hit = hits(frame)
     assert np.isfinite(frame.hdr).all()
     assert 0.03 < hit.mean() < 0.95, hit.mean()
-    # Framed, not cropped: the model keeps off the image border.
-    assert not np.concatenate([hit[0], hit[-1], hit[:, 0], hit[:, -1]]).any()
+    own = model_cameras(model(rel))
+    if own:   # the engine brings its own camera (made for a 1:1 frame): the scene's, not framed
+        np.testing.assert_allclose(scene.camera.position, own[0].position)
+        assert scene.camera.fov_y == own[0].fov_y
+    else:     # framed, not cropped: the model keeps off the image border
+        assert not np.concatenate([hit[0], hit[-1], hit[:, 0], hit[:, -1]]).any()
     depth = frame.depth[hit]
     assert scene.camera.near < depth.min() and depth.max() < scene.camera.far
     # Lit, not black: the rig adds far more than the ambient term, and shows on screen.
