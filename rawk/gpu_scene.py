@@ -106,9 +106,16 @@ class Opaque:
         models = np.array([it.model for it in items]).reshape(n, 4, 4)
         flip = np.linalg.det(models[:, :3, :3]) < 0
         # A stable sort keeps the scene's order inside a batch; kinds first so the stencil
-        # reference changes once per kind.
-        order = sorted(range(n), key=lambda i: (kind_order[items[i].kind], id(items[i].mesh),
-                                                items[i].texture.glo, flip[i],
+        # reference changes once per kind. Meshes and textures rank by where the scene first
+        # uses them, not by id() or GL name: the draw order, and with it which of two parts
+        # at one depth wins, is then the same in every process.
+        mesh_rank: dict[int, int] = {}
+        texture_rank: dict[int, int] = {}
+        for it in items:
+            mesh_rank.setdefault(id(it.mesh), len(mesh_rank))
+            texture_rank.setdefault(id(it.texture), len(texture_rank))
+        order = sorted(range(n), key=lambda i: (kind_order[items[i].kind], mesh_rank[id(items[i].mesh)],
+                                                texture_rank[id(items[i].texture)], flip[i],
                                                 items[i].surface.order if items[i].surface else 0))
         items, models, flip = [items[i] for i in order], models[order], flip[order]
         batches: list[Batch] = []
