@@ -357,18 +357,21 @@ def test_hundreds_of_instances_keep_their_own_matrix_and_material(render):
     assert checked == 300
 
 
-def test_of_two_parts_at_one_depth_the_one_added_first_wins_whatever_their_meshes_ids(render):
-    """Coplanar parts: the draw order decides which the depth test keeps. It follows the
-    scene's order (where each mesh is first used), not the meshes' id() or GL names, so a
-    frame is the same in every process: the red plane, added first, has the mesh of the
-    higher id, which an order by id() would draw second."""
-    meshes = sorted([primitive("plane", size=[2, 2]), primitive("plane", size=[2.5, 2.5])], key=id)
-    blue_mesh, red_mesh = meshes
-    scene = rawk.Scene(camera=rawk.Camera(position=(0, 3, 0.01), target=(0, 0, 0), fov_y=40),
-                       ambient=(1, 1, 1))
-    scene.add_mesh(red_mesh, material=rawk.Material(albedo=(1, 0, 0)))
-    scene.add_mesh(blue_mesh, material=rawk.Material(albedo=(0, 0, 1)))
-    frame = render(scene, 16, 16)
-    centre = frame.hdr[4:12, 4:12]           # where both planes are
-    np.testing.assert_array_equal(centre[..., 2], 0.0)
-    np.testing.assert_allclose(centre[..., 0], 1.0, rtol=1e-6)
+def test_opaque_batches_are_drawn_in_the_order_the_scene_first_uses_their_meshes():
+    """Which of two coplanar parts the depth test keeps is decided by the draw order; it
+    follows the scene (where each mesh is first used), not the meshes' id(), so a frame is
+    the same in every process: swapping the scene's order swaps the batches."""
+    from types import SimpleNamespace
+
+    from rawk.gpu_scene import DrawItem, Opaque
+    texture = SimpleNamespace(glo=1)
+    a, b = SimpleNamespace(name="a"), SimpleNamespace(name="b")
+
+    def item(mesh):
+        return DrawItem(mesh, np.eye(4), (1, 1, 1), (0, 0, 0), 1.0, texture, "opaque", 1.0, None,
+                        np.array([0.0, 0.0, 0.0, 1.0]))
+
+    for scene_order in ([a, b, a], [b, a, b]):
+        built = Opaque.build([item(m) for m in scene_order], {"opaque": 0})
+        assert [batch.mesh.name for batch in built.batches] == [scene_order[0].name, scene_order[1].name]
+        assert [batch.count for batch in built.batches] == [2, 1]
