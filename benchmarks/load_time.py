@@ -42,7 +42,7 @@ def write_models(folder: Path, subdivisions: int) -> list[Path]:
 def time_load(path: Path, repeats: int) -> dict:
     rows = []
     for _ in range(repeats):
-        meshes._file_cache.clear()
+        meshes.clear_file_cache()
         t0 = time.perf_counter()
         scene = rawk.Scene.for_model(path)
         t1 = time.perf_counter()

@@ -243,3 +243,9 @@ def load_mesh_file(path: str | Path) -> list[Part]:
     while len(_file_cache) > FILE_CACHE_ENTRIES:   # a batch over thousands of files stays bounded
         _file_cache.pop(next(iter(_file_cache)))
     return _parts(entries)
+
+
+def clear_file_cache() -> None:
+    """Forget every model file read so far: the next load of each reads and converts it
+    again (a cold load, as a benchmark times it)."""
+    _file_cache.clear()

@@ -386,3 +386,16 @@ def test_normals_an_in_memory_mesh_made_stale_are_recomputed():
     fresh = meshes.Geometry.from_arrays(sphere.vertices, sphere.faces)
     np.testing.assert_allclose(part.geometry.normals, fresh.normals, atol=1e-6)
     assert np.abs(part.geometry.normals - before).max() > 0.3
+
+
+def test_a_cleared_file_cache_reads_the_file_again(tmp_path):
+    """Loads of an unchanged file share its converted geometry; after clear_file_cache the
+    next load converts it anew (the cold load benchmarks/load_time.py times)."""
+    from rawk import meshes
+    path = tmp_path / "tri.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    first = meshes.load_mesh_file(path)[0].geometry
+    assert meshes.load_mesh_file(path)[0].geometry is first
+    meshes.clear_file_cache()
+    again = meshes.load_mesh_file(path)[0].geometry
+    assert again is not first and np.array_equal(again.positions, first.positions)

@@ -23,9 +23,6 @@ ALLOWED = {
     ("benchmarks/peer.py", "_platform"):
         "pyrender's OffscreenRenderer has no public way to make its context current (the "
         "benchmark times rawk against it); third-party",
-    ("benchmarks/load_time.py", "_file_cache"):
-        "rawk.meshes offers no public way to empty its mesh-file cache, which every timed "
-        "load must start without",
 }
 
 
