@@ -28,18 +28,9 @@ class GpuTimers:
 
     @contextmanager
     def time(self, name: str):
-        self._begin(name)
-        self._running.append(name)
-        try:
-            yield
-        finally:
-            self._running.pop()
-            self.gl.end_timer()
-
-    @contextmanager
-    def time_as(self, name: str):
-        """Time the work inside under ``name`` while another name's query is open: GL
-        queries do not nest, so the open one is ended and resumed after (its parts sum)."""
+        """Time the work inside under ``name``. Inside another name's query (a stage charging
+        work to another, FrameIO.timed) the open one is ended and resumed after: GL queries
+        do not nest, and a name timed in parts has their sum."""
         outer = self._running[-1] if self._running else None
         if outer is not None:
             self.gl.end_timer()
@@ -52,6 +43,8 @@ class GpuTimers:
             self.gl.end_timer()
             if outer is not None:
                 self._begin(outer)
+
+    time_as = time   # the name FrameIO.timed uses: the same mechanism
 
     def end_frame(self) -> None:
         self._pending.append(self._current)
