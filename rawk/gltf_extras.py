@@ -29,6 +29,7 @@ taken as given):
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -118,6 +119,20 @@ def _frame(world: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return world[:3, 3].copy(), forward / np.linalg.norm(forward), up / np.linalg.norm(up)
 
 
+@contextmanager
+def _reading(path, what: str, index):
+    """Reading one camera or light of a file: what goes wrong is a SceneError naming the file
+    and the entry."""
+    try:
+        if not isinstance(index, int) or index < 0:
+            raise IndexError(f"{what} index {index!r}")
+        yield
+    except (KeyError, IndexError, TypeError, ValueError, AttributeError) as e:
+        raise SceneError(f"{path}: {what} {index!r} is invalid ({type(e).__name__}: {e})") from None
+    except SceneError as e:
+        raise SceneError(f"{path}: {what} {index!r}: {e}") from None
+
+
 def model_cameras(path: str | Path, bounds=None) -> list[Camera]:
     """The cameras of a glTF/GLB file's default scene as rawk Cameras, in node order (see the
     module's docstring for the mapping). ``bounds``, a (2, 3) min/max box (the model's),
@@ -131,9 +146,7 @@ def model_cameras(path: str | Path, bounds=None) -> list[Camera]:
     cameras = tree.get("cameras") or []
     out = []
     for index, world in _placed(tree, "camera"):
-        try:
-            if not isinstance(index, int) or index < 0:
-                raise IndexError(f"camera index {index!r}")
+        with _reading(path, "camera", index):
             spec = cameras[index]
             position, forward, up = _frame(world)
             placement = dict(position=position, target=position + forward, up=up)
@@ -148,11 +161,6 @@ def model_cameras(path: str | Path, bounds=None) -> list[Camera]:
                                                                 10.0 * near)
                 out.append(Camera(fov_y=math.degrees(float(p["yfov"])), near=near, far=far,
                                   **placement))
-        except (KeyError, IndexError, TypeError, ValueError, AttributeError) as e:
-            raise SceneError(f"{path}: camera {index!r} is invalid "
-                             f"({type(e).__name__}: {e})") from None
-        except SceneError as e:
-            raise SceneError(f"{path}: camera {index!r}: {e}") from None
     return out
 
 
@@ -201,13 +209,6 @@ def model_lights(path: str | Path, bounds=None) -> list[Light]:
     lights = ((tree.get("extensions") or {}).get(_LIGHTS) or {}).get("lights") or []
     out = []
     for index, world in _placed(tree, _LIGHTS):
-        try:
-            if not isinstance(index, int) or index < 0:
-                raise IndexError(f"light index {index!r}")
+        with _reading(path, "light", index):
             out.append(_light(lights[index], world, bounds))
-        except (KeyError, IndexError, TypeError, ValueError, AttributeError) as e:
-            raise SceneError(f"{path}: light {index!r} is invalid "
-                             f"({type(e).__name__}: {e})") from None
-        except SceneError as e:
-            raise SceneError(f"{path}: light {index!r}: {e}") from None
     return out
