@@ -3,13 +3,14 @@ warm), skin scattering, bloom and AA at the chosen preset; per-stage GPU ms and 
 share of the frame.
 
     python benchmarks/demo_target.py [--width 1920 --height 1080 --frames 20 --preset balanced]
-                                     [--set shadow.cache_mb=256 ...]
+                                     [--set shadow.cache_mb=256 ...] [--sun] [--spots N]
 
 The 64 extra lights are small turned ellipsoids (semi-axes 0.4-1.2 m) placed by a seeded
 generator over the hall, casting shadows; the scene does not move, so after the warm-up
 frames every cube map is cached and the frame is what a static view costs, provided the pool
 holds all 69 maps (at the presets' 512² faces that takes ``--set shadow.cache_mb=256``; the
-JSON's ``maps_rendered_per_frame`` says whether it did).
+JSON's ``maps_rendered_per_frame`` says whether it did). ``--sun`` adds a shadowed sun and
+``--spots N`` N shadowed spot lights, to see whether the demo could carry them in its budget.
 """
 from __future__ import annotations
 
@@ -23,10 +24,19 @@ import timing
 from rawk.demo import HALL, demo_scene
 
 
-def loaded_demo(point_lights: int = 1024, shadowed: int = 64, seed: int = 11) -> rawk.Scene:
+def loaded_demo(point_lights: int = 1024, shadowed: int = 64, seed: int = 11,
+                sun: bool = False, spots: int = 0) -> rawk.Scene:
     scene = demo_scene(lights=point_lights)
     rng = np.random.default_rng(seed)
     sx, sy, sz = HALL
+    if sun:     # low through the open side, so its cascades span the hall
+        scene.add_light(rawk.DirectionalLight(direction=(0.35, -0.6, -0.7), color=(1.0, 0.95, 0.85),
+                                              intensity=0.6, shadows=True))
+    for i in range(spots):  # shadowed spots along the ceiling, pointing down and inwards
+        x = (i + 0.5) / spots * (sx - 2) - (sx - 2) / 2
+        scene.add_light(rawk.SpotLight(position=(x, sy - 0.4, -sz / 4), direction=(-0.2 * x, -1.0, 0.3),
+                                       inner_angle=20.0, outer_angle=35.0, radius=sy * 1.5,
+                                       color=(1.0, 0.9, 0.7), intensity=1.2, shadows=True))
     for _ in range(shadowed):
         scene.add_light(rawk.EllipsoidLight(
             position=(rng.uniform(-sx / 2 + 1, sx / 2 - 1), rng.uniform(0.5, sy - 0.8), rng.uniform(-sz / 2 + 1, sz / 2 - 1)),
@@ -42,15 +52,18 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=20)
     ap.add_argument("--preset", default="balanced")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--sun", action="store_true", help="add one shadowed sun")
+    ap.add_argument("--spots", type=int, default=0, help="add this many shadowed spot lights")
     ap.add_argument("--gpu", type=int)
     args = ap.parse_args()
     overrides = rawk.settings.parse_assignments(args.overrides)
     commit = timing.commit()
-    scene = loaded_demo()
+    scene = loaded_demo(sun=args.sun, spots=args.spots)
     with rawk.Renderer(args.width, args.height, gpu=args.gpu, settings=rawk.Settings(preset=args.preset, **overrides)) as r:
         t = timing.frames(r, scene, args.frames, warmup=5)
         gpu, total, stats = t.gpu_ms, sum(t.gpu_ms.values()), t.stats[-1]
         print(json.dumps({"size": [args.width, args.height], "preset": args.preset, "set": args.overrides,
+                          "sun": args.sun, "spots": args.spots,
                           "lights": len(scene.lights), "shadowed": sum(l.shadows for l in scene.lights),
                           "gpu_ms_total": round(total, 3), "wall_ms": round(t.wall_ms, 3),
                           "gpu_ms": {k: round(v, 3) for k, v in gpu.items()},
