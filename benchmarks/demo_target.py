@@ -32,11 +32,14 @@ def loaded_demo(point_lights: int = 1024, shadowed: int = 64, seed: int = 11,
     if sun:     # low through the open side, so its cascades span the hall
         scene.add_light(rawk.DirectionalLight(direction=(0.35, -0.6, -0.7), color=(1.0, 0.95, 0.85),
                                               intensity=0.6, shadows=True))
-    for i in range(spots):  # shadowed spots along the ceiling, pointing down and inwards
-        x = (i + 0.5) / spots * (sx - 2) - (sx - 2) / 2
-        scene.add_light(rawk.SpotLight(position=(x, sy - 0.4, -sz / 4), direction=(-0.2 * x, -1.0, 0.3),
-                                       inner_angle=20.0, outer_angle=35.0, radius=sy * 1.5,
-                                       color=(1.0, 0.9, 0.7), intensity=1.2, shadows=True))
+    targets = [(-1.8, 0.45, -1.5), (2.0, 0.6, -2.2), (1.4, 0.25, 0.8), (0.0, 1.6, -1.0),
+               (-4.0, 0.0, -1.0), (4.0, 0.0, -1.0), (-4.0, 0.0, -6.0), (4.0, 0.0, -6.0)]
+    for i in range(spots):  # shadowed spots from under the ceiling onto the objects and columns
+        t = np.array(targets[i % len(targets)])
+        p = t + (0.8 * np.sign(t[0] or 1.0), sy - 0.3 - t[1], 1.2)
+        scene.add_light(rawk.SpotLight(position=tuple(p), direction=tuple(t - p), inner_angle=12.0,
+                                       outer_angle=24.0, radius=sy * 1.6, color=(1.0, 0.9, 0.75),
+                                       intensity=3.0, shadows=True))
     for _ in range(shadowed):
         scene.add_light(rawk.EllipsoidLight(
             position=(rng.uniform(-sx / 2 + 1, sx / 2 - 1), rng.uniform(0.5, sy - 0.8), rng.uniform(-sz / 2 + 1, sz / 2 - 1)),
