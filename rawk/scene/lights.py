@@ -8,8 +8,8 @@ from typing import Any, ClassVar
 import numpy as np
 
 from rawk.scene.transforms import euler_matrix
-from rawk.scene.values import (Field, Invalid, Vec3, boolean, number, positive, radiance,
-                               reflectance, show_value, vector)
+from rawk.scene.values import (Field, Invalid, Vec3, boolean, direction, number, positive,
+                               radiance, reflectance, vector)
 from rawk.scene.versioned import Versioned
 
 
@@ -29,19 +29,6 @@ class Light(Versioned):
         raise NotImplementedError
 
 
-def _direction(value: Any) -> Vec3:
-    """A non-zero vector of three finite numbers, normalised to unit length."""
-    v = vector(3)(value)
-    scale = max(abs(x) for x in v)
-    if not scale > 0.0:
-        raise Invalid(f"expected a non-zero direction, got {show_value(list(value))}")
-    v = [x / scale for x in v]                 # no square overflows, whatever the magnitudes
-    length = math.sqrt(sum(x * x for x in v))
-    return tuple(x / length for x in v)
-
-
-_direction.schema = {**vector(3).schema, "not": {"const": [0, 0, 0]},
-                     "$comment": "list of 3 numbers, not all zero"}
 # Cone angles from the spot's axis, in degrees: a spot is narrower than a hemisphere.
 _angle = number(0.0, 90.0, lo_open=True, hi_open=True)
 
@@ -116,7 +103,7 @@ class SpotLight(Light):
     _fields = {
         **_LIGHT_FIELDS,
         "position": Field(vector(3), "Apex of the cone: where the light is.", "m"),
-        "direction": Field(_direction, "Axis of the cone, from the light outwards (normalised "
+        "direction": Field(direction, "Axis of the cone, from the light outwards (normalised "
                            "on input; not all zero)."),
         "inner_angle": Field(_angle, "Half-angle of the fully lit core, from the axis: in "
                              "(0, 90), at most `outer_angle`.", "degrees"),
@@ -165,7 +152,7 @@ class DirectionalLight(Light):
     settings)."""
 
     _fields = {
-        "direction": Field(_direction, "The way the light travels (towards the scene; "
+        "direction": Field(direction, "The way the light travels (towards the scene; "
                            "normalised on input; not all zero): L = −direction."),
         "color": _LIGHT_FIELDS["color"],
         "intensity": _LIGHT_FIELDS["intensity"],

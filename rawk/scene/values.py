@@ -151,6 +151,21 @@ def vector(n: int, element: Callable[[Any], float] = finite) -> Callable[[Any], 
     return check
 
 
+def direction(value: Any) -> Vec3:
+    """A non-zero vector of three finite numbers, normalised to unit length."""
+    v = vector(3)(value)
+    scale = max(abs(x) for x in v)
+    if not scale > 0.0:
+        raise Invalid(f"expected a non-zero direction, got {show_value(list(value))}")
+    v = [x / scale for x in v]                 # no square overflows, whatever the magnitudes
+    length = math.sqrt(sum(x * x for x in v))
+    return tuple(x / length for x in v)
+
+
+direction.schema = {**vector(3).schema, "not": {"const": [0, 0, 0]},
+                    "$comment": "list of 3 numbers, not all zero"}
+
+
 def boolean(value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise Invalid(f"expected true or false, got {show_value(value)}")
