@@ -10,15 +10,16 @@ import importlib.util
 
 from .errors import ContextError, PipelineError, RawkError, SceneError, SettingsError
 from .frame import Frame
-from .scene import (Camera, DirectionalLight, EllipsoidLight, Material, MeshInstance, PointLight,
-                    Scene, SpotLight)
+from .scene import (Camera, DirectionalLight, EllipsoidLight, HemisphereAmbient, Material,
+                    MeshInstance, PointLight, Scene, SpotLight)
 from .settings import Settings
 
 __version__ = "0.1.0"
 
-__all__ = ["Camera", "ContextError", "DirectionalLight", "EllipsoidLight", "Frame", "Material",
-           "MeshInstance", "PipelineError", "PointLight", "RawkError", "Renderer", "Scene",
-           "SceneError", "Settings", "SettingsError", "SpotLight", "__version__"]
+__all__ = ["Camera", "ContextError", "DirectionalLight", "EllipsoidLight", "Frame",
+           "HemisphereAmbient", "Material", "MeshInstance", "PipelineError", "PointLight",
+           "RawkError", "Renderer", "Scene", "SceneError", "Settings", "SettingsError", "SpotLight",
+           "__version__"]
 
 # Names whose module needs OpenGL: loaded on first access (PEP 562).
 _GL_NAMES = {"Renderer": "renderer"}

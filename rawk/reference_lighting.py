@@ -14,6 +14,7 @@ import numpy as np
 from . import model, reference_materials
 from .reference_rays import BATCH, Caster
 from .scene import Light, Material, Scene
+from .scene.ambient import ambient_light
 
 
 @dataclass(frozen=True)
@@ -299,5 +300,5 @@ def shade(scene: Scene, s: Surface, tiles: np.ndarray, caster: Caster,
             light_diffuse += diffuse
             light_specular += specular
     diffuse = light_diffuse * s.albedo
-    ambient = np.asarray(scene.ambient) * s.albedo * s.occlusion[:, None] + s.emission
+    ambient = ambient_light(scene.ambient, s.normals) * s.albedo * s.occlusion[:, None] + s.emission
     return ambient + diffuse + light_specular * s.specular, diffuse

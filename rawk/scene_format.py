@@ -26,6 +26,7 @@ from typing import Any
 
 from rawk import batch, meshes
 from rawk.primitives import PRIMITIVES, SEGMENTS
+from rawk.scene.ambient import HemisphereAmbient
 from rawk.scene.lights import LIGHT_TYPES
 from rawk.scene.loader import MAX_SCENE_FILE_BYTES
 from rawk.scene.material import Material
@@ -43,7 +44,7 @@ SCHEMA_DIR = Path(__file__).resolve().parent / "schemas"
 DOC = Path(__file__).resolve().parent.parent / "docs" / "scene-format.md"
 
 # Section anchors of docs/scene-format.md that the type column links to.
-_ANCHORS = {"camera": "camera", "material": "materials", "mesh": "meshes", "light": "lights",
+_ANCHORS = {"hemisphere": "ambient-light", "camera": "camera", "material": "materials", "mesh": "meshes", "light": "lights",
             "transform": "transform", "settings": "settings", "scene": "scene-files"}
 
 
@@ -135,6 +136,7 @@ def _defs() -> dict[str, dict]:
                             "description": f"The {prefix}.* settings as one object."}
 
     return {
+        "hemisphere": _object(class_rows(HemisphereAmbient)),
         "camera": _camera_object(camera_rows(), placed=True),
         "material": _object(class_rows(Material)),
         "mesh": mesh,
@@ -273,6 +275,7 @@ def tables() -> dict[str, str]:
     params = primitive_rows()
     return {
         "top": _table(top_rows()),
+        "ambient": _table(class_rows(HemisphereAmbient)),
         "camera": _table(camera_rows()),
         "material": _table(class_rows(Material)),
         "mesh": _table(mesh_rows()),

@@ -12,6 +12,7 @@
 // ---------------------------------------------------------------------------------------
 #include "lighting.glsl"
 #include "shadow.glsl"
+#include "ambient.glsl"
 #if SUN_SHADOWS
 #include "cascades.glsl"
 #endif
@@ -21,7 +22,6 @@ uniform vec3 u_specular;
 uniform float u_power;
 uniform float u_opacity;
 uniform bool u_mirrored;
-uniform vec3 u_ambient;
 uniform sampler2D s_albedo;
 uniform sampler2D s_lights;   // RGBA32F, LIGHT_TEXELS texels a light, PER_ROW lights a row (transparent.py)
 uniform int u_first;
@@ -54,7 +54,7 @@ void main() {
     if (gl_FrontFacing == u_mirrored) n = -n;
     vec3 albedo = u_albedo * v_color * texture(s_albedo, v_uv).rgb;
     vec3 p = v_position;
-    vec3 lit = u_ambient * albedo;
+    vec3 lit = ambient_light(n) * albedo;
     for (int i = u_first; i < u_first + u_count; ++i) {
         ivec2 at = ivec2((i % PER_ROW) * LIGHT_TEXELS, i / PER_ROW);
         vec4 t0 = texelFetch(s_lights, at, 0);                 // centre (eye-relative), extent

@@ -94,16 +94,23 @@ void gbuffer_encode(vec3 n, float power, vec3 albedo, float material, vec3 specu
 #endif
 }
 
+// The unit view-space normal at texel.
+vec3 gbuffer_normal(ivec2 texel) {
+#if GBUFFER_COMPACT
+    vec2 code = round(texelFetch(s_normal, texel, 0).rg * UNORM16_MAX);
+    return oct_decode((code - OCT_CENTRE) / OCT_CENTRE);
+#else
+    // fp16 storage leaves |n| off by up to ~3e-4, which (N.H)^n multiplies by n: renormalise.
+    return normalize(texelFetch(s_normal, texel, 0).xyz);
+#endif
+}
+
 // xyz: the unit view-space normal at texel, w: its specular power.
 vec4 gbuffer_normal_power(ivec2 texel) {
 #if GBUFFER_COMPACT
-    vec2 code = round(texelFetch(s_normal, texel, 0).rg * UNORM16_MAX);
-    return vec4(oct_decode((code - OCT_CENTRE) / OCT_CENTRE),
-                power_decode(texelFetch(s_specular, texel, 0).a));
+    return vec4(gbuffer_normal(texel), power_decode(texelFetch(s_specular, texel, 0).a));
 #else
-    vec4 np = texelFetch(s_normal, texel, 0);
-    // fp16 storage leaves |n| off by up to ~3e-4, which (N.H)^n multiplies by n: renormalise.
-    return vec4(normalize(np.xyz), np.w);
+    return vec4(gbuffer_normal(texel), texelFetch(s_normal, texel, 0).w);
 #endif
 }
 

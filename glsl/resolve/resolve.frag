@@ -1,12 +1,14 @@
 // ---------------------------------------------------------------------------------------
-// Ambient + resolve (Engel 2008): radiance = A a + L_rgb a + spec s, the specular term as
-// include/specular.glsl rebuilds it from the light buffer. With DISPLAY, also the display
-// stage's tone-mapped colour (include/display.glsl), when nothing comes between them. With
-// HAS_EMISSION, radiance = A a o + e + ...: gbuffer.emission's emitted radiance e and
-// ambient occlusion o (rawk/stages/geometry.py).
+// Ambient + resolve (Engel 2008): radiance = A a + L_rgb a + spec s, A the ambient light at
+// the pixel's normal (include/ambient.glsl), the specular term as include/specular.glsl
+// rebuilds it from the light buffer. With DISPLAY, also the display stage's tone-mapped
+// colour (include/display.glsl), when nothing comes between them. With HAS_EMISSION,
+// radiance = A a o + e + ...: gbuffer.emission's emitted radiance e and ambient occlusion o
+// (rawk/stages/geometry.py).
 // ---------------------------------------------------------------------------------------
 #include "common.glsl"
 #include "gbuffer.glsl"
+#include "ambient.glsl"
 #if HAS_LIGHT
 #include "specular.glsl"
 #endif
@@ -18,7 +20,6 @@ uniform sampler2D s_depth;
 #if HAS_LIGHT
 uniform sampler2D s_light;
 #endif
-uniform vec3 u_ambient;
 uniform vec3 u_background;
 #if HAS_EMISSION
 uniform sampler2D s_emission;
@@ -45,11 +46,12 @@ void main() {
         return;
     }
     vec3 albedo = gbuffer_albedo(texel);
+    vec3 ambient = ambient_light(gbuffer_normal(texel));   // a colour reads no normal
 #if HAS_EMISSION
     vec4 emission = texelFetch(s_emission, texel, 0);
-    vec3 radiance = u_ambient * albedo * emission.a + emission.rgb;
+    vec3 radiance = ambient * albedo * emission.a + emission.rgb;
 #else
-    vec3 radiance = u_ambient * albedo;
+    vec3 radiance = ambient * albedo;
 #endif
 #if HAS_LIGHT
     vec3 s = gbuffer_specular(texel);

@@ -5,10 +5,10 @@
 // ---------------------------------------------------------------------------------------
 #include "specular.glsl"
 #include "gbuffer.glsl"
+#include "ambient.glsl"
 
 uniform sampler2D s_blur;      // sum of the profile's weighted Gaussian blurs
 uniform sampler2D s_light;
-uniform vec3 u_ambient;
 
 out vec4 o_color;
 
@@ -20,5 +20,6 @@ void main() {
     vec3 albedo = gbuffer_albedo(texel);
     vec4 light = texelFetch(s_light, texel, 0);
     vec3 spec = light_specular(light, texel) * gbuffer_specular(texel);
-    o_color = vec4(texelFetch(s_blur, texel, 0).rgb + u_ambient * albedo + spec, 1.0);
+    vec3 ambient = ambient_light(gbuffer_normal(texel)) * albedo;
+    o_color = vec4(texelFetch(s_blur, texel, 0).rgb + ambient + spec, 1.0);
 }

@@ -15,10 +15,10 @@
 #include "sss.glsl"
 #include "specular.glsl"
 #include "gbuffer.glsl"
+#include "ambient.glsl"
 
 uniform sampler2D s_diffuse;   // the kind's irradiance, rgb premultiplied by its mask in a
 uniform sampler2D s_light;
-uniform vec3 u_ambient;
 uniform vec2 u_offsets[TAPS];  // tap positions in the kernel's units (Hable's, or mm)
 uniform vec3 u_weights[TAPS];  // per-channel tap weights
 uniform float u_unit;          // metres on the surface per tap unit
@@ -50,5 +50,6 @@ void main() {
     // in every channel.
     vec4 light = texelFetch(s_light, texel, 0);
     vec3 spec = light_specular(light, texel) * gbuffer_specular(texel);
-    o_color = vec4(sum / weight + u_ambient * gbuffer_albedo(texel) + spec, 1.0);
+    vec3 ambient = ambient_light(gbuffer_normal(texel)) * gbuffer_albedo(texel);
+    o_color = vec4(sum / weight + ambient + spec, 1.0);
 }

@@ -4,13 +4,15 @@ Every object validates and normalises its fields on assignment and stamps ``vers
 from one global counter, so the renderer can tell what changed since the last frame by
 comparing integers.
 
-Modules, each importing only those before it: ``values`` (field validators), ``versioned``
-(the objects' base), ``transforms``, ``camera``, ``material``, ``lights``; then
-:mod:`rawk.meshes` and :mod:`rawk.primitives`, which build on ``values`` and ``material``;
-then ``instance``, ``scene`` and ``loader`` (scene files), which build on the meshes.
+Modules, each importing only those before it: ``values`` (field validators), ``ambient``
+(constant or hemisphere ambient light), ``versioned`` (the objects' base), ``transforms``,
+``camera``, ``material``, ``lights``; then :mod:`rawk.meshes` and :mod:`rawk.primitives`,
+which build on ``values`` and ``material``; then ``instance``, ``scene`` and ``loader``
+(scene files), which build on the meshes.
 """
 
 # __all__, and the other names that modules import from rawk.scene.
+from rawk.scene.ambient import HemisphereAmbient
 from rawk.scene.camera import CAMERA_KEYS, POSE_FIELDS, Camera, camera_from_spec
 from rawk.scene.instance import MeshInstance
 from rawk.scene.lights import DirectionalLight, EllipsoidLight, Light, PointLight, SpotLight
@@ -28,6 +30,7 @@ __all__ = [
     "DirectionalLight",
     "EllipsoidLight",
     "FieldError",
+    "HemisphereAmbient",
     "Light",
     "Material",
     "MeshInstance",

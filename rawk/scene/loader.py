@@ -25,8 +25,8 @@ from rawk.scene.lights import LIGHT_TYPES, Light
 from rawk.scene.material import Material
 from rawk.scene.scene import Scene
 from rawk.scene.transforms import transform_matrix
-from rawk.scene.values import (FieldError, Invalid, choice, file_keys, matrix4, radiance,
-                               show_value, string, suggest, vector)
+from rawk.scene.values import (FieldError, Invalid, choice, file_keys, matrix4, show_value,
+                               string, suggest)
 from rawk.settings import validate_overrides
 
 # Scene files this large are certainly not hand-written scenes; refuse before parsing.
@@ -225,7 +225,7 @@ class _Loader:
             fields = self.object(top["camera"], "$.camera", required=placement,
                                  optional=tuple(k for k in _CAMERA_KEYS if k not in placement))
             camera = self.build(camera_from_spec, "$.camera", spec=fields)
-        colours = {k: self.check(vector(3, radiance), top[k], f"$.{k}")
+        colours = {k: self.check(Scene._fields[k].check, top[k], f"$.{k}")
                    for k in ("ambient", "background") if k in top}
         settings = {}
         if "settings" in top:

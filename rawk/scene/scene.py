@@ -15,6 +15,7 @@ from rawk.errors import SceneError
 from rawk.model import LUMINANCE
 from rawk.meshes import Geometry, Part, load_mesh_file, parts_from_trimesh
 from rawk.paths import check_text
+from rawk.scene.ambient import Ambient, ambient_value
 from rawk.scene.camera import Camera
 from rawk.scene.instance import MeshInstance
 from rawk.scene.lights import Light, PointLight
@@ -70,15 +71,16 @@ class Scene(Versioned):
         "camera": Field(_camera_or_none, "The camera that renders the scene.",
                         file={"$ref": "#/$defs/camera"},
                         default="framed to fit the meshes (see Camera)"),
-        "ambient": Field(vector(3, radiance), "Light reaching every surface from "
-                         "everywhere, times its albedo.", "linear RGB"),
+        "ambient": Field(ambient_value, "Light reaching every surface from everywhere, times its "
+                         "albedo: one colour, or a sky and a ground colour (see Ambient light).",
+                         "linear RGB"),
         "background": Field(vector(3, radiance), "Radiance where no mesh is hit.",
                             "linear RGB"),
         "settings": Field(_settings_field, "Setting overrides, by dotted key or nested by group.",
                           file={"$ref": "#/$defs/settings"}, default="{} (the preset's)"),
     }
     camera: Camera | None
-    ambient: Vec3
+    ambient: Ambient
     background: Vec3
     settings: dict[str, Any]
     structure_version: int

@@ -14,8 +14,8 @@ from .lighting import LightingStage
 from .resolve import ResolveStage
 from .shadows import ShadowStage
 from .skin import ScatterStage, SkinStage, scatter_stages
-from .slots import (HDR, LAYOUTS, MATERIAL_ID, Batch, ShadowMaps, SunShadows, gbuffer_defines,
-                    radiance_target)
+from .slots import (HDR, LAYOUTS, MATERIAL_ID, Batch, ShadowMaps, SunShadows, ambient_defines,
+                    ambient_uniforms, gbuffer_defines, radiance_target)
 from .sun import SunShadowStage
 from .table import stage_table
 from .transparent import ForwardStage, TransparentStage
@@ -31,7 +31,8 @@ def default_stages() -> list[Stage]:
 
 
 __all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FrameIO", "View", "ShadowMaps", "SunShadows", "Batch",
-           "HDR", "LAYOUTS", "MATERIAL_ID", "gbuffer_defines", "radiance_target", "default_stages", "stage_table",
+           "HDR", "LAYOUTS", "MATERIAL_ID", "gbuffer_defines", "ambient_defines", "ambient_uniforms",
+           "radiance_target", "default_stages", "stage_table",
            "GeometryStage", "ShadowStage", "SunShadowStage", "LightingStage", "ResolveStage", "ForwardStage",
            "ScatterStage", "SkinStage", "scatter_stages",
            "TransparentStage", "BloomStage", "DisplayStage", "AntiAliasStage"]

@@ -1,12 +1,13 @@
 """Ambient + resolve: albedo times ambient and diffuse light, plus specular, into ``hdr``
 (and the display stage's ``color`` too when display runs right after it). Where the
 geometry pass wrote ``gbuffer.emission`` (a scene with emissive or ambient-occluded parts),
-the emitted radiance is added and the ambient term scaled by the occlusion."""
+the emitted radiance is added and the ambient term scaled by the occlusion. A hemisphere
+ambient is evaluated at each pixel's normal, which only then is read."""
 from __future__ import annotations
 
 from ..gpu_surface import scene_emits
 from .base import Stage
-from .slots import HDR, gbuffer_defines
+from .slots import HDR, ambient_defines, ambient_uniforms, gbuffer_defines
 
 
 class ResolveStage(Stage):
@@ -14,9 +15,10 @@ class ResolveStage(Stage):
 
     def __init__(self) -> None:
         self._emission = False   # this frame's scene has parts that emit or occlude ambient
+        self._hemisphere = False  # this frame's ambient depends on the normal
 
     def reads(self, settings):
-        return ("gbuffer.albedo", "depth")
+        return ("gbuffer.albedo", "depth") + ("gbuffer.normal",) * self._hemisphere
 
     def optional_reads(self, settings):
         # No light stage with no lit light: the ambient term alone.
@@ -24,6 +26,7 @@ class ResolveStage(Stage):
 
     def needed(self, scene, settings) -> bool:
         self._emission = settings.pipeline == "prepass" and scene_emits(scene)
+        self._hemisphere = ambient_defines(scene)["AMBIENT_HEMISPHERE"]
         return settings.pipeline == "prepass"
 
     def writes(self, settings):
@@ -43,7 +46,8 @@ class ResolveStage(Stage):
         hdr = display is None or "hdr" in io.live
         emission = io.has("gbuffer.emission")
         defines = {"HAS_LIGHT": has_light, "SPECULAR_RGB": rgb, "DISPLAY": display is not None, "HDR": hdr,
-                   "HAS_EMISSION": emission, **gbuffer_defines(io.settings)}
+                   "HAS_EMISSION": emission, **gbuffer_defines(io.settings),
+                   **ambient_defines(io.scene)}
         if display is not None:
             defines.update(display.defines(io.settings))
         prog = io.programs.get("fullscreen.vert", "resolve/resolve.frag", defines=defines)
@@ -54,8 +58,11 @@ class ResolveStage(Stage):
             samplers["s_light_specular"] = "light.specular"
         if emission:
             samplers["s_emission"] = "gbuffer.emission"
+        if self._hemisphere:
+            samplers["s_normal"] = "gbuffer.normal"
         io.bind(prog, **samplers)
-        io.uniforms(prog, u_ambient=tuple(io.scene.ambient), u_background=tuple(io.scene.background))
+        io.uniforms(prog, **ambient_uniforms(io.scene, io.view.view[:3, :3]),
+                    u_background=tuple(io.scene.background))
         if display is not None:
             display.uniforms(io, prog)
         io.framebuffer(["hdr"] * hdr + ["color"] * (display is not None)).use()

@@ -40,7 +40,7 @@ import numpy as np
 from ..materials import HABLE_MM, HABLE_TAPS, LUM, SCREEN_SPACE_KINDS, ScreenSpaceKind, jittered_kernel
 from ..model import DEON_VARIANCES, DEON_WEIGHTS, PROFILE_RADIUS_MM
 from .base import OVER, Stage
-from .slots import MATERIAL_ID, gbuffer_defines, radiance_target
+from .slots import MATERIAL_ID, ambient_defines, ambient_uniforms, gbuffer_defines, radiance_target
 
 SKIN_ID = MATERIAL_ID["skin"]
 GL_EQUAL, GL_KEEP = 0x0202, 0x1E00
@@ -98,6 +98,7 @@ class ScatterStage(Stage):
         self.name = kind
         self.mask = mask
         self.diffuse, self.temp, self.blur = (f"{kind}.{part}" for part in ("diffuse", "temp", "blur"))
+        self._hemisphere = False  # this frame's ambient depends on the normal
 
     @property
     def when(self) -> str:   # README's stage table
@@ -109,7 +110,8 @@ class ScatterStage(Stage):
                 "(SSSSS) + specular + ambient")
 
     def reads(self, settings):
-        return ("gbuffer.albedo", "gbuffer.specular", "depth", "zbuffer")
+        return (("gbuffer.albedo", "gbuffer.specular", "depth", "zbuffer")
+                + ("gbuffer.normal",) * self._hemisphere)
 
     def optional_reads(self, settings):
         return ("light", "light.specular")
@@ -122,6 +124,7 @@ class ScatterStage(Stage):
         return out
 
     def needed(self, scene, settings) -> bool:
+        self._hemisphere = ambient_defines(scene)["AMBIENT_HEMISPHERE"]
         return (settings.get("sss.mode") != "off" and settings.pipeline == "prepass"
                 and has_kind(scene, self.name))
 
@@ -133,16 +136,18 @@ class ScatterStage(Stage):
         samplers = {"s_albedo": "gbuffer.albedo", "s_specular": "gbuffer.specular", "s_light": "light"}
         if rgb:
             samplers["s_light_specular"] = "light.specular"
+        if self._hemisphere:
+            samplers["s_normal"] = "gbuffer.normal"
         # Taps count up to the kind's profile radius off the tangent plane (sss.width for
         # skin: the ratio is exactly 1).
         guard = s.get("sss.width") * (kind.radius_mm / PROFILE_RADIUS_MM)
         frame = _Frame(
             discard=self.mask == "discard",
             defines={"MASK_DISCARD": self.mask == "discard", "KIND_ID": kind.id, "SPECULAR_RGB": rgb,
-                     **gbuffer_defines(s)},
+                     **gbuffer_defines(s), **ambient_defines(io.scene)},
             uniforms={"u_pixel_size": (2.0 / (view.proj[0, 0] * view.width), 2.0 / (view.proj[1, 1] * view.height)),
                       "u_orthographic": float(view.orthographic),
-                      "u_guard": guard, "u_ambient": tuple(io.scene.ambient)},
+                      "u_guard": guard, **ambient_uniforms(io.scene, view.view[:3, :3])},
             samplers=samplers)
         # Taps fall between texels: the kind's targets are read bilinearly, clamped at the edge.
         for slot in (self.diffuse, self.temp):
@@ -209,7 +214,7 @@ class ScatterStage(Stage):
             io.fullscreen(prog)
             ctx.disable(moderngl.BLEND)
         prog = io.programs.get("fullscreen.vert", "skin/composite.frag", defines=frame.defines)
-        io.uniforms(prog, u_ambient=frame.uniforms["u_ambient"])
+        io.uniforms(prog, **frame.uniforms)   # those of the ambient light; the rest it lacks
         self._target(io, frame, "hdr").use()
         io.bind(prog, s_blur=self.blur, **frame.samplers)
         io.fullscreen(prog)

@@ -23,6 +23,7 @@ import moderngl
 import numpy as np
 
 from ..materials import SCREEN_SPACE_KINDS
+from ..scene.ambient import HemisphereAmbient, ambient_terms
 from .base import Target, Value, members
 
 # Material ids in the stencil and in gbuffer.albedo.a (exact in fp16 and as an 8-bit code:
@@ -50,6 +51,18 @@ def gbuffer_defines(settings) -> dict[str, bool]:
     return {"GBUFFER_COMPACT": settings.get("gbuffer") == "compact"}
 
 
+def ambient_defines(scene) -> dict[str, bool]:
+    """The define glsl/include/ambient.glsl needs: every program that adds ambient light is
+    built with it. A colour compiles to the constant, reading no normal."""
+    return {"AMBIENT_HEMISPHERE": isinstance(scene.ambient, HemisphereAmbient)}
+
+
+def ambient_uniforms(scene, rotation) -> dict:
+    """The uniforms of glsl/include/ambient.glsl, the sky's direction turned by ``rotation``
+    (3x3, world -> the shading space: the view's for G-buffer normals)."""
+    centre, half, up = ambient_terms(scene.ambient)
+    return {"u_ambient": centre, "u_ambient_half": half,
+            "u_ambient_up": tuple(map(float, rotation @ np.asarray(up, np.float64)))}
 
 
 def normal_samplers(settings) -> dict[str, str]:

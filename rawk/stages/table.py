@@ -34,7 +34,8 @@ DOES = {
                "within `shadow.cache_mb`",
     "lighting": "the light buffer: RGB Σ Att·N·L·C, A Σ lum(Att·N·L·(N·H)ⁿ·C) (`specular=rgb`: "
                 "RGB specular in `light.specular`), by per-light boxes, tiles or a compute pass",
-    "resolve": "`hdr` = ambient·albedo + light·albedo + specular (background where nothing was hit)",
+    "resolve": "`hdr` = ambient·albedo + light·albedo + specular (background where nothing was hit); "
+               "a hemisphere `ambient` is taken at each pixel's normal (then `gbuffer.normal` is read)",
     "forward": "every part lit in one pass by the lights touching it (the baseline)",
     "transparent": "forward-lit blended objects over `hdr` (`sorted`, or `wboit` with two sums)",
     "bloom": "`post` = `hdr` + bloom (`frame.hdr` stays as it was)",

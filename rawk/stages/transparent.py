@@ -17,7 +17,8 @@ import numpy as np
 from ..errors import ContextError
 from ..gpu_scene import light_cone
 from .base import OVER, Stage, Target
-from .slots import HDR, MATERIAL_ID, MAX_SHADOWED_SUNS, MAX_SUNS, sun_defines, sun_groups, sun_uniforms
+from .slots import (HDR, MATERIAL_ID, MAX_SHADOWED_SUNS, MAX_SUNS, ambient_defines, ambient_uniforms,
+                    sun_defines, sun_groups, sun_uniforms)
 
 TEXELS = 5   # per light: centre + extent, three rows of the unit-sphere map (the first two
              # with a spot's cone, cos inner and cos outer, in w), colour + layer
@@ -128,7 +129,7 @@ class TransparentStage(Stage):
         eye = np.asarray(view.camera.position, np.float64)
         io.uniforms(prog, u_view_proj=view.proj @ view.view, u_eye=tuple(map(float, eye)),
                     u_view_z=tuple(map(float, view.view[2])), **view.view_uniforms(world=True),
-                    u_ambient=tuple(io.scene.ambient),
+                    **ambient_uniforms(io.scene, np.eye(3)),   # shaded in world space
                     u_shadow_res=float(shadows.resolution if shadows else 1), u_esm_k=s.shadow.esm_k,
                     u_bias=s.shadow.bias)
         groups = sun_groups(io.scene.directional_lights())
@@ -147,6 +148,7 @@ class TransparentStage(Stage):
     def _defines(io, **defines) -> dict:
         """The forward shader's defines for this frame."""
         return {**defines, "PER_ROW": PER_ROW, "LIGHT_TEXELS": TEXELS, **sun_defines(),
+                **ambient_defines(io.scene),
                 "SUN_SHADOWS": io.value("sun_shadows") is not None}
 
     @staticmethod
