@@ -189,6 +189,7 @@ def test_job_lines_validate(job, tmp_path):
 
 def base() -> dict:
     return {"rawk_scene": 1, "camera": {"position": [0, 2, 6], "target": [0, 1, 0]},
+            "ambient": {"sky": [0.2, 0.3, 0.4], "ground": [0.05, 0.04, 0.03], "up": [0, 1, 0]},
             "materials": {"m": {"albedo": [0.5, 0.5, 0.5]}},
             "meshes": [{"primitive": "plane", "size": [4, 4], "material": "m"},
                        {"primitive": "sphere", "radius": 0.5, "transform": {"translation": [0, 1, 0]}}],
@@ -224,6 +225,12 @@ BROKEN = {
     "position of 2 numbers": broken("camera.position", [0, 2]),
     "position as a string": broken("camera.position", "origin"),
     "negative ambient": broken("ambient", [0, 0, -1]),
+    "ambient as a string": broken("ambient", "dim"),
+    "hemisphere without ground": broken("ambient.ground", None),
+    "negative sky": broken("ambient.sky", [0, -1, 0]),
+    "sky of 2 numbers": broken("ambient.sky", [1, 1]),
+    "zero up": broken("ambient.up", [0, -0.0, 0]),
+    "unknown hemisphere key": broken("ambient.horizon", [0.1, 0.1, 0.1]),
     "materials as a list": broken("materials", []),
     "albedo as a string": broken("materials.m.albedo", "red"),
     "unknown material kind": broken("materials.m.kind", "glass"),
@@ -363,6 +370,7 @@ PATHS = ["camera.fov_y", "materials.m.albedo", "materials.m.specular", "material
          "meshes.1.segments", "meshes.1.transform", "meshes.1.transform.scale",
          "meshes.1.height", "meshes.1.primitive", "lights.0.radius", "lights.0.type",
          "lights.1.radii", "lights.1.rotation", "lights.0.shadows", "lights.0.color", "ambient",
+         "ambient.sky", "ambient.ground", "ambient.up", "ambient.horizon",
          "background", "rawk_scene", "meshes.1.dynamic", "lights.0.radii", "lights.1.radius",
          "meshes.0.extents", "meshes.1.size", "lights.0.intensity", "meshes.0.segments"]
 
