@@ -20,7 +20,7 @@
 // Errors of each encoding: docs/NUMERICS.md, "G-buffer layouts".
 // ---------------------------------------------------------------------------------------
 #ifndef GBUFFER_COMPACT
-#error "GBUFFER_COMPACT undefined: pass geometry.gbuffer_defines(settings) to this program"
+#error "GBUFFER_COMPACT undefined: pass rawk.stages.gbuffer_defines(settings) to this program"
 #endif
 
 uniform sampler2D s_normal;
