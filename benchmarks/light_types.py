@@ -1,7 +1,8 @@
 """Spot and directional lights: what a spot's cone bound saves in the light pass, what its
 cube map's face culling saves in the shadow pass, and what cascaded sun shadows cost.
 
-    python benchmarks/light_types.py [--width 640 --height 360 --frames 15 --steps bound spot sun]
+    python benchmarks/light_types.py [--width 640 --height 360 --frames 15
+                                      --steps bound spot faces sun]
 
 Prints JSON lines:
 
@@ -13,6 +14,13 @@ Prints JSON lines:
   the ``shadows`` stage's median GPU ms with the faces its cone reaches against all six
   (its occluders culled by the cone in both) and a point light of the same radius (every
   occluder in its sphere, six faces), for ``shadow.path`` gs and sixpass;
+* ``spot_faces``: over 4,000 random axes per outer angle, how many cube faces a spot's map
+  takes (the mean, the largest and the share of each count) and, at the map's centre, the
+  texel angle of one perspective map covering the cone against a cube face's
+  (``perspective_texel_ratio``, tan outer); then ``spot_faces_cost``: one 35-degree spot
+  among the spheres, its axis through a face's centre, an edge and a corner of the cube, the
+  faces its map takes and the ``shadows`` stage's median GPU ms for each (a perspective map would draw the same occluders once: about the
+  one-face cost);
 * ``sun``: a floor with 48 spheres and boxes under one shadowed sun, the cascades re-drawn
   every frame: the ``sun_shadows`` stage's median GPU ms per ``sun.cascades``, and the
   ``lighting`` stage with the sun shadowed, unshadowed and absent.
@@ -162,6 +170,44 @@ def spot_shadows_on(args, info, path: str) -> None:
                           "ratio_to_six": round(t["shadows"] / ms[1]["shadows"], 3), **info}), flush=True)
 
 
+def unit(v) -> tuple[float, float, float]:
+    v = np.asarray(v, float)
+    return tuple(v / np.linalg.norm(v))
+
+
+def spot_faces(args, info) -> None:
+    """How many cube faces a spot's map takes, and what each costs: the case for (or against)
+    one perspective map per spot, which would draw the cone's occluders once."""
+    res = args.resolution
+    shadow = rawk.Settings(**{"shadow.resolution": res}).shadow
+    rng = np.random.default_rng(9)
+    dirs = rng.normal(size=(4000, 3))
+    for outer in (15.0, 25.0, 35.0, 45.0, 60.0):
+        counts = [bin(shadow_stage.lit_faces(rawk.SpotLight((0, 0, 0), tuple(d), 0.7 * outer, outer, 5.0), shadow)).count("1")
+                  for d in dirs]
+        print(json.dumps({"kind": "spot_faces", "outer_angle": outer, "directions": len(dirs),
+                          "faces_mean": round(float(np.mean(counts)), 3), "faces_max": int(max(counts)),
+                          "share": {k: round(counts.count(k) / len(counts), 3) for k in range(1, 7) if k in counts},
+                          # texel angle at the map's centre, perspective map of 2 x outer against a cube face
+                          "perspective_texel_ratio": round(float(np.tan(np.radians(outer))), 3), **info}),
+              flush=True)
+    # One spot of 35 degrees among the spheres, its axis at a face's centre, an edge, a corner.
+    aims = {"face": (0.0, -1.0, 0.0), "edge": unit((0.0, -1.0, 1.0)), "corner": unit((1.0, -1.0, 1.0))}
+    settings = rawk.Settings(**{"shadow.resolution": res, "shadow.path": "gs"})
+    scenes = [occluded(rawk.SpotLight((0.0, 2.5, 0.0), d, 25.0, 35.0, 6.0, shadows=True)) for d in aims.values()]
+    renderers = [rawk.Renderer(args.width, args.height, settings=settings) for _ in scenes]
+    try:
+        faces = [r.render(scene).stats["shadow_faces_rendered"] for r, scene in zip(renderers, scenes)]
+        ms = interleaved(renderers, scenes, args.frames, touch=bump)
+    finally:
+        for r in renderers:
+            r.close()
+    for want, got, t in zip(aims, faces, ms):
+        print(json.dumps({"kind": "spot_faces_cost", "axis_at": want, "faces": got, "resolution": res,
+                          "shadows_ms": t["shadows"], "ratio_to_one_face": round(t["shadows"] / ms[0]["shadows"], 3),
+                          **info}), flush=True)
+
+
 def sun_scene(shadows: bool | None) -> rawk.Scene:
     scene = floor(40.0)
     rng = np.random.default_rng(5)
@@ -202,13 +248,13 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=360)
     ap.add_argument("--frames", type=int, default=15)
     ap.add_argument("--resolution", type=int, default=1024, help="cube face and cascade side, texels")
-    ap.add_argument("--steps", nargs="+", default=["bound", "spot", "sun"])
+    ap.add_argument("--steps", nargs="+", default=["bound", "spot", "faces", "sun"])
     args = ap.parse_args()
     with rawk.Renderer(1, 1) as r:
         info = {"renderer": r.ctx.info["GL_RENDERER"], "commit": timing.commit(),
                 "size": [args.width, args.height]}
     for step in args.steps:
-        {"bound": bound, "spot": spot_shadows, "sun": sun}[step](args, info)
+        {"bound": bound, "spot": spot_shadows, "faces": spot_faces, "sun": sun}[step](args, info)
 
 
 if __name__ == "__main__":
