@@ -1,7 +1,8 @@
 """OpenGL contexts (headless EGL, or a GLFW window's) and the raw-GL gaps of moderngl.
 
 moderngl wraps almost all of GL 3.3 but not layered attachments (``glFramebufferTexture``,
-needed to render all six cube faces in one pass) nor the stencil state. Those few entry
+needed to render all six cube faces in one pass), the stencil state, nor GL_MIRRORED_REPEAT
+(its ``repeat_x``/``repeat_y`` give REPEAT or CLAMP_TO_EDGE only). Those few entry
 points are fetched here through the platform's ``GetProcAddress`` and called by ctypes;
 nothing else in rawk touches ctypes but rawk.devices (EGL device queries).
 """
@@ -103,6 +104,22 @@ class RawGL:
         bind(self.FRAMEBUFFER, fbo_glo)
         attach(self.FRAMEBUFFER, attachment, texture_glo, level, layer)
         bind(self.FRAMEBUFFER, 0)
+
+    # -- texture wrap: GL_REPEAT, GL_CLAMP_TO_EDGE, GL_MIRRORED_REPEAT
+    WRAPS = {"repeat": 0x2901, "clamp_to_edge": 0x812F, "mirrored_repeat": 0x8370}
+
+    def texture_wrap(self, texture_glo: int, wrap_s: str, wrap_t: str) -> None:
+        """GL_TEXTURE_WRAP_S/T of a 2D texture (``WRAPS`` names), bound on the active unit
+        and that unit's binding restored: moderngl's bindings stay as it left them."""
+        get = self._fn("glGetIntegerv", ctypes.c_uint, ctypes.POINTER(ctypes.c_int))
+        bind = self._fn("glBindTexture", ctypes.c_uint, ctypes.c_uint)
+        param = self._fn("glTexParameteri", ctypes.c_uint, ctypes.c_uint, ctypes.c_int)
+        bound = ctypes.c_int(0)
+        get(0x8069, ctypes.byref(bound))            # GL_TEXTURE_BINDING_2D
+        bind(0x0DE1, texture_glo)                   # GL_TEXTURE_2D
+        param(0x0DE1, 0x2802, self.WRAPS[wrap_s])   # GL_TEXTURE_WRAP_S
+        param(0x0DE1, 0x2803, self.WRAPS[wrap_t])   # GL_TEXTURE_WRAP_T
+        bind(0x0DE1, bound.value)
 
     def flush(self) -> None:
         """``glFlush``: hand the queued commands to the GPU now (moderngl has only finish)."""

@@ -8,7 +8,11 @@ cut-out at ``alphaCutoff``), ``doubleSided`` and ``KHR_texture_transform``; the 
 read from the file's JSON (trimesh keeps neither the texture infos' scale, strength,
 texCoord and extensions nor the TANGENT attribute), the images from trimesh's decoding.
 Every texture is read through TEXCOORD_0 (the only set trimesh loads): a texture info that
-names another set gets one warning naming the file. Samplers are not read (textures repeat).
+names another set gets one warning naming the file. Each texture's sampler is its
+``samplers`` entry: ``wrapS``/``wrapT`` (REPEAT, CLAMP_TO_EDGE, MIRRORED_REPEAT; default
+REPEAT), ``magFilter`` and the within-level filter of ``minFilter`` (NEAREST or LINEAR;
+mipmaps are always blended linearly); a value glTF does not define gets one warning naming
+the file and reads as REPEAT / LINEAR.
 
 OBJ/MTL (what trimesh's MTL reader keeps): ``Kd``/``map_Kd`` as before, ``Ks`` the specular
 colour, ``Ns`` the specular power, ``map_Ks`` a specular colour map, ``norm`` a tangent-space
@@ -35,6 +39,12 @@ __all__ = ["FileMaterials", "gltf_source"]
 
 _TAG = "\x1frawk-material:"    # appended to each glTF material's name: its index in the JSON
 _GREY = (0.5, 0.5, 0.5)
+# glTF's sampler enums (GL's) as rawk's Sampler values; minFilter by its within-level filter.
+_WRAPS = {10497: "repeat", 33071: "clamp_to_edge", 33648: "mirrored_repeat"}
+_MAG = {9728: "nearest", 9729: "linear"}
+_MIN = {9728: "nearest", 9984: "nearest", 9986: "nearest", 9729: "linear", 9985: "linear", 9987: "linear"}
+_SAMPLER_KEYS = (("wrapS", "wrap_s", _WRAPS), ("wrapT", "wrap_t", _WRAPS),
+                 ("magFilter", "mag", _MAG), ("minFilter", "min", _MIN))
 
 
 def _chunks(data: bytes) -> tuple[dict, int]:
@@ -112,12 +122,37 @@ class FileMaterials:
     def __init__(self, path: Path | None = None, tree: dict | None = None, resolver=None):
         self.path, self.tree, self.resolver = path, tree, resolver
         self._images: dict[int, tuple[object, np.ndarray]] = {}
-        self._warned = False
+        self._warned: set[str] = set()
 
-    def _warn(self, what: str) -> None:
-        if not self._warned:
-            self._warned = True
+    def _warn(self, topic: str, what: str) -> None:
+        """One warning per file and topic: a file repeating a problem says it once."""
+        if topic not in self._warned:
+            self._warned.add(topic)
             warnings.warn(f"{self.path}: {what}", RawkWarning, stacklevel=4)
+
+    def _sampler(self, info: dict, label: str, attr: str) -> dict:
+        """The Sampler fields (a dict; {} for the default) of a texture info's sampler."""
+        textures, samplers = self.tree.get("textures"), self.tree.get("samplers")
+        index = info.get("index")
+        entry = textures[index] if (isinstance(textures, list) and isinstance(index, int)
+                                    and 0 <= index < len(textures)) else None
+        ref = _dict(entry).get("sampler")
+        if ref is None:
+            return {}
+        valid = isinstance(samplers, list) and isinstance(ref, int) and 0 <= ref < len(samplers)
+        spec = _dict(samplers[ref]) if valid else {}
+        out, bad = {}, [] if valid else [f"sampler index {ref!r}"]
+        for key, field, table in _SAMPLER_KEYS:
+            value = spec.get(key)
+            name = table.get(value) if type(value) is int else None
+            if name is not None:
+                out[field] = name
+            elif value is not None:
+                bad.append(f"{key} {value!r}")
+        if bad:
+            self._warn("sampler", f"material '{label}': the sampler of its {attr} has "
+                       f"{', '.join(bad)}, which glTF does not define; read as REPEAT / LINEAR")
+        return out
 
     def _array(self, image, what: str, name: str) -> np.ndarray:
         entry = self._images.get(id(image))
@@ -144,13 +179,15 @@ class FileMaterials:
     # -- glTF -----------------------------------------------------------------------------
     def _pbr(self, source: PBRMaterial, name: str, textured: bool) -> dict:
         label = source.name if isinstance(source.name, str) else ""
-        spec = None
+        spec, from_file = None, False
         if _TAG in label:
             label, index = label.rsplit(_TAG, 1)
             spec = (self.tree.get("materials") or [])[int(index)]
         spec = _dict(spec)
         if not spec or "KHR_materials_pbrSpecularGlossiness" in _dict(spec.get("extensions")):
             spec = _from_trimesh(source)   # converted by trimesh, or an in-memory material
+        else:
+            from_file = True
         pbr = _dict(spec.get("pbrMetallicRoughness"))
         factor = _floats(pbr.get("baseColorFactor"), (1.0, 1.0, 1.0, 1.0))
         out = {"name": label, "albedo": tuple(min(max(x, 0.0), 1e3) for x in factor[:3]),
@@ -174,7 +211,7 @@ class FileMaterials:
                 "normal_map": ("normalTexture", spec.get("normalTexture")),
                 "occlusion_map": ("occlusionTexture", spec.get("occlusionTexture")),
                 "emissive_map": ("emissiveTexture", spec.get("emissiveTexture"))}
-        transforms = {}
+        transforms, samplers = {}, {}
         for key, (attr, info) in maps.items():
             image = getattr(source, attr, None)
             if image is None or not textured:
@@ -185,11 +222,14 @@ class FileMaterials:
             transform = _texture_transform(info)
             ext = _dict(_dict(info.get("extensions")).get("KHR_texture_transform"))
             if _number(ext.get("texCoord", info.get("texCoord", 0))) not in (None, 0.0):
-                self._warn(f"material '{label}' reads its {attr} through a texture coordinate "
-                           "set other than TEXCOORD_0; rawk reads every texture through "
-                           "TEXCOORD_0 (the only set it loads)")
+                self._warn("texCoord", f"material '{label}' reads its {attr} through a texture "
+                           "coordinate set other than TEXCOORD_0; rawk reads every texture "
+                           "through TEXCOORD_0 (the only set it loads)")
             if transform is not None:
                 transforms[key] = transform
+            sampler = self._sampler(info, label, attr) if from_file else {}
+            if sampler:
+                samplers[key] = sampler
             if key == "normal_map":
                 scale = _number(info.get("scale"))
                 out["normal_scale"] = 1.0 if scale is None else max(min(scale, 1e6), -1e6)
@@ -197,6 +237,8 @@ class FileMaterials:
                 out["occlusion_strength"] = _unit(info.get("strength", 1.0))
         if transforms:
             out["uv_transforms"] = transforms
+        if samplers:
+            out["samplers"] = samplers
         return out
 
     # -- OBJ/MTL --------------------------------------------------------------------------

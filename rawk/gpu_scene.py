@@ -1,8 +1,10 @@
 """GPU copies of a scene's meshes, textures and lights, kept while they are unchanged.
 
-Vertex buffers are keyed by ``Geometry.uid``, textures by the array's identity, and the
-light buffer is rebuilt only when a light (or the light list) changed. Whatever the scene
-no longer references is released at the next sync, so removing an object frees its memory.
+Vertex buffers are keyed by ``Geometry.uid``, textures by the array's identity and its
+sampler (an image read two ways is two textures: wrap and filter are set on the texture, so
+every pass that binds it reads it alike), and the light buffer is rebuilt only when a light
+(or the light list) changed. Whatever the scene no longer references is released at the
+next sync, so removing an object frees its memory.
 """
 from __future__ import annotations
 
@@ -12,8 +14,10 @@ import moderngl
 import numpy as np
 
 from . import gpu_surface
+from .context import RawGL
 from .gpu_surface import Surface
 from .scene import Scene, last_stamp
+from .scene.material import Sampler
 
 # Interleaved vertex layout: position, normal, texcoord, colour.
 VERTEX_FORMAT = "3f 3f 2f 3f"
@@ -168,12 +172,18 @@ def pack_lights(lights) -> np.ndarray:
     return np.asarray(rows, np.float32)
 
 
+# Sampler filters as moderngl's (min, mag); minified, mip levels are always blended.
+_MIN = {"linear": moderngl.LINEAR_MIPMAP_LINEAR, "nearest": moderngl.NEAREST_MIPMAP_LINEAR}
+_MAG = {"linear": moderngl.LINEAR, "nearest": moderngl.NEAREST}
+_DEFAULT = Sampler()
+
+
 class GpuScene:
-    def __init__(self, ctx: moderngl.Context) -> None:
-        self.ctx = ctx
+    def __init__(self, ctx: moderngl.Context, gl: RawGL | None = None) -> None:
+        self.ctx, self._gl = ctx, gl
         self.meshes: dict[int, GpuMesh] = {}
-        # (id(image), sRGB) -> (image, texture): colour is decoded from sRGB, maps are not
-        self.textures: dict[tuple[int, bool], tuple[object, moderngl.Texture]] = {}
+        # (id(image), sRGB, Sampler) -> (image, texture): colour is decoded from sRGB, maps are not
+        self.textures: dict[tuple[int, bool, Sampler], tuple[object, moderngl.Texture]] = {}
         self._surfaces: dict[tuple, Surface] = {}
         self._vaos: dict[tuple[int, int], moderngl.VertexArray] = {}
         self.white = ctx.texture((1, 1), 4, b"\xff\xff\xff\xff")
@@ -213,10 +223,10 @@ class GpuScene:
             gm.tangents = self.ctx.buffer(data.tobytes())
             gm.nbytes += gm.tangents.size
 
-    def _texture(self, image, srgb: bool = True) -> moderngl.Texture:
+    def _texture(self, image, srgb: bool = True, sampler: Sampler = _DEFAULT) -> moderngl.Texture:
         if image is None:
             return self.white
-        entry = self.textures.get((id(image), srgb))
+        entry = self.textures.get((id(image), srgb, sampler))
         if entry is None or entry[0] is not image:
             img = np.ascontiguousarray(np.asarray(image, np.uint8))
             if img.ndim == 2:
@@ -229,10 +239,13 @@ class GpuScene:
             tex = self.ctx.texture((img.shape[1], img.shape[0]), 4, img[::-1].tobytes(),
                                    internal_format=0x8C43 if srgb else 0x8058)
             tex.build_mipmaps()
-            tex.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+            tex.filter = (_MIN[sampler.min], _MAG[sampler.mag])
             tex.repeat_x = tex.repeat_y = True
+            if sampler.wrap_s != "repeat" or sampler.wrap_t != "repeat":
+                self._gl = self._gl or RawGL()
+                self._gl.texture_wrap(tex.glo, sampler.wrap_s, sampler.wrap_t)
             entry = (image, tex)
-            self.textures[(id(image), srgb)] = entry
+            self.textures[(id(image), srgb, sampler)] = entry
         return entry[1]
 
     def vao(self, program: moderngl.Program, mesh: GpuMesh) -> moderngl.VertexArray:
@@ -289,16 +302,16 @@ class GpuScene:
         """An instance's draw items, uploading its meshes and textures as needed."""
         items, uids, textures = [], [], []
 
-        def texture(image, srgb: bool = True) -> moderngl.Texture:
-            textures.append((id(image), srgb))
-            return self._texture(image, srgb)
-
         for part, material in zip(inst.parts, inst.part_materials()):
+            def texture(image, srgb: bool = True, name: str = "texture") -> moderngl.Texture:
+                sampler = material.sampler(name)
+                if image is not None:
+                    textures.append((id(image), srgb, sampler))
+                return self._texture(image, srgb, sampler)
+
             gm = self._mesh(part.geometry)
             uids.append(part.geometry.uid)
-            tex = self._texture(material.texture)
-            if material.texture is not None:
-                textures.append((id(material.texture), True))
+            tex = texture(material.texture)
             surface = gpu_surface.build(material, part.geometry, texture, self._surfaces)
             if surface is not None and surface.tangents:
                 self._tangents(gm, part.geometry)

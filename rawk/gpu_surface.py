@@ -114,12 +114,13 @@ _IDENTITY = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]).tobytes()
 
 def build(material: Material, geometry, texture: Callable, cache: dict) -> Surface | None:
     """The Surface of a material on a geometry, from ``cache`` when an equal one exists.
-    ``texture(image, srgb)`` gives the GPU texture of a map."""
+    ``texture(image, srgb, name)`` gives the GPU texture of map field ``name``, read as the
+    material's sampler for it says."""
     described = describe(material, geometry)
     if described is None:
         return None
     defines, fields, uniforms = described
-    maps = {sampler: texture(getattr(material, name), MAPS[name] == "srgb")
+    maps = {sampler: texture(getattr(material, name), MAPS[name] == "srgb", name)
             for name, sampler in fields.items()}
     cutoff = material.alpha_cutoff
     key = (tuple(sorted(defines.items())), tuple((s, t.glo) for s, t in sorted(maps.items())),

@@ -25,7 +25,7 @@ class Pipeline:
         self.strict_gl = strict_gl   # glGetError after every stage (a sync point: debugging)
         self.stages = list(stages)
         self.programs = ProgramCache(ctx)
-        self.gpu_scene = GpuScene(ctx)
+        self.gpu_scene = GpuScene(ctx, gl)
         self.timers = GpuTimers(gl)
         self.textures: dict[str, moderngl.Texture] = {}
         self._specs: dict[str, tuple[Target, tuple[int, int]]] = {}

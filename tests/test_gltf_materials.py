@@ -47,10 +47,11 @@ def png(rgba: np.ndarray) -> bytes:
 
 
 def write_glb(path: Path, prims: list[dict], materials: list[dict], images=(),
-              used=()) -> Path:
+              used=(), textures=None, samplers=None) -> Path:
     """A GLB of one node per primitive. A primitive: positions, normals, texcoords (rawk's
     v-up convention: written as glTF's 1 - v), indices, optional tangents, material index,
-    optional node matrix (4x4, column-vector maths)."""
+    optional node matrix (4x4, column-vector maths). ``textures`` (default: one per image,
+    no sampler) and ``samplers`` are written as given."""
     blob, views, accessors = bytearray(), [], []
 
     def view(data: bytes) -> int:
@@ -87,7 +88,9 @@ def write_glb(path: Path, prims: list[dict], materials: list[dict], images=(),
             "nodes": nodes, "meshes": meshes, "materials": materials, "accessors": accessors}
     if images:
         tree["images"] = [{"bufferView": view(png(im)), "mimeType": "image/png"} for im in images]
-        tree["textures"] = [{"source": i} for i in range(len(images))]
+        tree["textures"] = textures or [{"source": i} for i in range(len(images))]
+    if samplers is not None:
+        tree["samplers"] = samplers
     if used:
         tree["extensionsUsed"] = list(used)
     blob.extend(b"\0" * (-len(blob) % 4))

@@ -186,10 +186,14 @@ def test_gltf_base_colour_texture_is_sampled(render):
     assert hue_count(plain.hdr[hit]) == 0
 
 
-def test_gltf_texture_orientation_follows_the_file_uvs(render):
+@pytest.mark.parametrize("rel, mirrored", [("glTF2/BoxTextured-glTF-Embedded/BoxTextured.gltf", False),
+                                           (BOX, True)])
+def test_gltf_texture_orientation_follows_the_file_uvs(render, rel, mirrored):
     """Looking straight at the box's front (+z) face, the picture matches the texture as the
-    file maps it, and not the texture flipped or mirrored."""
-    scene = rawk.Scene.for_model(model(BOX), ambient=(0.0, 0.0, 0.0))
+    file maps it, and not the texture flipped or mirrored. The face's u lies in [k, k + 1], k odd:
+    BoxTextured-glTF's sampler (wrapS MIRRORED_REPEAT) mirrors it there, the Embedded
+    copy's (REPEAT) does not."""
+    scene = rawk.Scene.for_model(model(rel), ambient=(0.0, 0.0, 0.0))
     n, half = 48, np.tan(np.radians(10.0))
     camera = rawk.Camera(position=(0.0, 0.0, 3.0), target=(0.0, 0.0, 0.0), fov_y=20.0,
                          near=1.0, far=5.0)
@@ -203,6 +207,8 @@ def test_gltf_texture_orientation_follows_the_file_uvs(render):
     rows = ((0.5 + xy) * tex.shape[0]).astype(int)  # pixel row i is at world y = -xy[i]
     cols = ((0.5 - xy) * tex.shape[1]).astype(int)
     expected = tex[rows[:, None], cols[None, :]].astype(np.float64)
+    if mirrored:
+        expected = expected[:, ::-1]
 
     def chroma(rgb: np.ndarray) -> np.ndarray:
         return (rgb / np.maximum(rgb.sum(axis=-1, keepdims=True), 1e-6)).reshape(-1, 3)

@@ -3,21 +3,22 @@
 Besides rawk's own parameters (albedo, a Blinn-Phong specular colour and power), a material
 may carry what model files bring: glTF 2.0's metallic-roughness parameters (mapped onto the
 Blinn-Phong model by :func:`metal_rough`), a tangent-space normal map, emission, ambient
-occlusion, an alpha cut-out and per-texture coordinate transforms. Each is off by default,
+occlusion, an alpha cut-out, per-texture coordinate transforms and samplers (wrap and filter
+modes). Each is off by default,
 and a material using none of them renders as it always did.
 """
 
 from __future__ import annotations
 
 import numbers
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from rawk.materials import SCREEN_SPACE_KINDS
 from rawk.scene.values import (Field, Invalid, Vec3, boolean, capped, choice, finite,
                                non_negative, number, radiance, reflectance, show_value,
-                               string, texture, vector)
+                               string, suggest, texture, vector)
 from rawk.scene.versioned import Versioned
 
 # glTF 2.0's metallic-roughness model on the Blinn-Phong one (docs/scene-format.md,
@@ -101,6 +102,63 @@ def _uv_transforms(value: Any) -> tuple | None:
     return tuple(sorted(out.items())) or None
 
 
+class Sampler(NamedTuple):
+    """How a texture is read (glTF's sampler): the wrap of u (``wrap_s``) and of v
+    (``wrap_t``) outside [0, 1], and the texel filter when magnified (``mag``) and within a
+    mip level when minified (``min``; mipmaps are always blended linearly)."""
+    wrap_s: str = "repeat"
+    wrap_t: str = "repeat"
+    mag: str = "linear"
+    min: str = "linear"
+
+
+WRAPS = ("repeat", "clamp_to_edge", "mirrored_repeat")
+FILTERS = ("linear", "nearest")
+_SAMPLER_CHECKS = dict(zip(Sampler._fields, (choice(*WRAPS),) * 2 + (choice(*FILTERS),) * 2))
+
+
+def _sampler(value: Any) -> Sampler:
+    """A Sampler from a dict of some of its fields (or a Sampler)."""
+    if isinstance(value, Sampler):
+        value = value._asdict()
+    if not isinstance(value, dict):
+        raise Invalid(f"expected a dict of {', '.join(Sampler._fields)}, got {show_value(value)}")
+    unknown = [k for k in value if k not in _SAMPLER_CHECKS]
+    if unknown:
+        raise Invalid(f"expected keys among {', '.join(Sampler._fields)}, got "
+                      f"{show_value(unknown[0])}{suggest(unknown[0], Sampler._fields)}")
+    out = {}
+    for key, v in value.items():
+        try:
+            out[key] = _SAMPLER_CHECKS[key](v)
+        except Invalid as e:
+            raise Invalid(e.what, f"[{key!r}]") from None
+    return Sampler(**out)
+
+
+def _samplers(value: Any) -> tuple | None:
+    """None, or {texture field: Sampler} as a sorted tuple of pairs (immutable); entries
+    equal to the default Sampler are dropped."""
+    if value is None:
+        return None
+    pairs = value.items() if isinstance(value, dict) else value
+    try:
+        pairs = list(pairs)
+    except TypeError:
+        raise Invalid(f"expected a dict of texture name to sampler, got {show_value(value)}") from None
+    out = {}
+    for pair in pairs:
+        if not isinstance(pair, (tuple, list)) or len(pair) != 2 or pair[0] not in MAPS:
+            raise Invalid(f"expected texture names among {', '.join(MAPS)}, got {show_value(pair)}")
+        try:
+            entry = _sampler(pair[1])
+        except Invalid as e:
+            raise Invalid(e.what, f"[{pair[0]!r}]{e.suffix}") from None
+        if entry != Sampler():
+            out[pair[0]] = entry
+    return tuple(sorted(out.items())) or None
+
+
 _FILE_TEXTURE = "Model files and the Python API only (scene files name no such image)."
 
 
@@ -171,6 +229,11 @@ class Material(Versioned):
         "uv_transforms": Field(_uv_transforms, "Per texture field, a 2 × 3 affine matrix "
                                "(row-major) on the texture coordinates (KHR_texture_transform). "
                                "Model files and the Python API only.", file=False),
+        "samplers": Field(_samplers, "Per texture field, how it is read (glTF's sampler): a "
+                          "dict of `wrap_s`, `wrap_t` (`repeat`, `clamp_to_edge`, "
+                          "`mirrored_repeat`), `mag` and `min` (`linear`, `nearest`); "
+                          "unnamed textures, and keys, repeat with linear filtering. Model "
+                          "files and the Python API only.", file=False),
         # A scene file names a material by its key in "materials".
         "name": Field(string, "The material's name.", file=False),
     }
@@ -193,6 +256,7 @@ class Material(Versioned):
     alpha_cutoff: float | None
     double_sided: bool
     uv_transforms: tuple | None
+    samplers: tuple | None
     name: str
 
     def __init__(self, albedo=(0.5, 0.5, 0.5), specular: float | Any = 0.0,
@@ -202,7 +266,8 @@ class Material(Versioned):
                  normal_map: Any = None, normal_scale: float = 1.0,
                  emissive=(0.0, 0.0, 0.0), emissive_map: Any = None, occlusion_map: Any = None,
                  occlusion_strength: float = 1.0, alpha_cutoff: float | None = None,
-                 double_sided: bool = False, uv_transforms: Any = None, name: str = ""):
+                 double_sided: bool = False, uv_transforms: Any = None, samplers: Any = None,
+                 name: str = ""):
         super().__init__(albedo=albedo, specular=specular, specular_power=specular_power,
                          kind=kind, opacity=opacity, texture=texture, metallic=metallic,
                          roughness=roughness, metallic_roughness_map=metallic_roughness_map,
@@ -210,7 +275,7 @@ class Material(Versioned):
                          normal_scale=normal_scale, emissive=emissive, emissive_map=emissive_map,
                          occlusion_map=occlusion_map, occlusion_strength=occlusion_strength,
                          alpha_cutoff=alpha_cutoff, double_sided=double_sided,
-                         uv_transforms=uv_transforms, name=name)
+                         uv_transforms=uv_transforms, samplers=samplers, name=name)
 
     @property
     def specular_rgb(self) -> Vec3:
@@ -233,6 +298,10 @@ class Material(Versioned):
             if key == name:
                 return np.array(entry, np.float64).reshape(2, 3)
         return np.array(_IDENTITY_UV).reshape(2, 3)
+
+    def sampler(self, name: str) -> Sampler:
+        """How texture ``name`` is read (the default Sampler unless ``samplers`` says)."""
+        return dict(self.samplers or ()).get(name, Sampler())
 
     @property
     def emits(self) -> bool:
