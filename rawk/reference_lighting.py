@@ -141,16 +141,6 @@ def cone_factor(u: np.ndarray, d2: np.ndarray, cone: np.ndarray) -> np.ndarray:
 
 # --------------------------------------------------------------------------- shading
 
-# The texture sampler and sRGB decoding of the reference (rawk.reference_materials).
-srgb_decode, sample = reference_materials.srgb_decode, reference_materials.sample
-
-
-def sample_texture(texture: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Bilinear, repeat-wrapped, linear RGB at uv (v = 0 at the image's bottom row); texels
-    are decoded from sRGB before filtering, as GL does for an sRGB texture."""
-    return sample(texture, uv)[:, :3]
-
-
 @dataclass(frozen=True)
 class Surface:
     """The shading inputs at each ray hit (of the primary rays, or of a blended layer)."""
