@@ -239,6 +239,8 @@ class FileMaterials:
             out["uv_transforms"] = transforms
         if samplers:
             out["samplers"] = samplers
+        if mode == "BLEND" and (dropped := _unused_when_blended(out)):
+            self._warn("blended", _blended_message(label, dropped))
         return out
 
     # -- OBJ/MTL --------------------------------------------------------------------------
@@ -271,6 +273,8 @@ class FileMaterials:
                 if bump is not None:
                     image, factor = bump
                     out["normal_map"] = _height_to_normals(image, factor) if _grey(image) else image
+        if out.get("kind") == "transparent" and (dropped := _unused_when_blended(out)):
+            self._warn("blended", _blended_message(out.get("name", ""), dropped))
         return out
 
     def _mtl_image(self, tokens, name: str) -> tuple[np.ndarray, float] | None:
@@ -360,3 +364,19 @@ def _is_placeholder(material: SimpleMaterial) -> bool:
         return False
     pixels = np.asarray(image).reshape(image.size[0] * image.size[1], -1)
     return len(pixels) <= 4 and len(np.unique(pixels, axis=0)) == 1
+
+
+def _unused_when_blended(out: dict) -> list[str]:
+    """What of a blended material's kwargs its parts never apply: they shade by their factors
+    and base colour texture alone (docs/scene-format.md, "Where each applies")."""
+    names = {"metallic_roughness_map": "metallic-roughness map", "normal_map": "normal map",
+             "occlusion_map": "occlusion map", "emissive_map": "emissive map",
+             "specular_map": "specular map"}
+    dropped = [names[key] for key in names if key in out]
+    return dropped + (["emission"] if any(out.get("emissive", ())) else [])
+
+
+def _blended_message(label: str, dropped: list[str]) -> str:
+    verb = "is" if len(dropped) == 1 else "are"
+    return (f"material '{label}' is blended: its {', '.join(dropped)} {verb} not applied "
+            "(blended parts shade by their factors and base colour texture alone)")

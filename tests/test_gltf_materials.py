@@ -625,6 +625,27 @@ def test_a_texture_read_through_another_texcoord_set_warns_once_naming_the_file(
     assert part.material.normal_map is not None
 
 
+def test_a_blended_material_warns_once_naming_the_file_what_it_does_not_apply(tmp_path):
+    plane = primitive("plane")
+    blended = {"alphaMode": "BLEND", "normalTexture": {"index": 0}, "emissiveFactor": [1, 0, 0],
+               "pbrMetallicRoughness": {"baseColorFactor": [1, 1, 1, 0.5]}, "name": "glass"}
+    path = write_glb(tmp_path / "glass.glb", [prim_of(plane, 0), prim_of(plane, 1)],
+                     [blended, {**blended, "name": "glass2"}], images=[solid([128, 128, 255, 255])])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        parts = load_mesh_file(path)
+    mine = [str(w.message) for w in caught if issubclass(w.category, RawkWarning)]
+    assert len(mine) == 1 and "glass.glb" in mine[0] and "material 'glass" in mine[0]   # one of the two
+    assert "normal map, emission are not applied" in mine[0]
+    assert all(p.material.kind == "transparent" for p in parts)
+    opaque = write_glb(tmp_path / "opaque.glb", [prim_of(plane)], [{**blended, "alphaMode": "OPAQUE"}],
+                       images=[solid([128, 128, 255, 255])])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load_mesh_file(opaque)
+    assert not [w for w in caught if issubclass(w.category, RawkWarning)]
+
+
 # --------------------------------------------------------------------------- OBJ / MTL
 
 
@@ -641,7 +662,8 @@ def test_mtl_specular_maps_and_dissolve(tmp_path):
                     for i, name in enumerate(("shiny", "bumpy", "clear")))
     verts = "".join(f"v {i} 0 0\nv {i + 1} 0 0\nv {i} 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n" for i in range(3))
     (tmp_path / "m.obj").write_text(f"mtllib m.mtl\n{verts}{faces}")
-    by_name = {p.material.name: p.material for p in load_mesh_file(tmp_path / "m.obj")}
+    with pytest.warns(RawkWarning, match=r"m\.obj: material 'bumpy' is blended: its normal map is not"):
+        by_name = {p.material.name: p.material for p in load_mesh_file(tmp_path / "m.obj")}
     shiny, bumpy, clear = by_name["shiny"], by_name["bumpy"], by_name["clear"]
     assert shiny.specular_rgb == pytest.approx((0.6, 0.5, 0.4)) and shiny.specular_power == 48.0
     assert shiny.specular_map is not None and shiny.normal_map is not None and shiny.kind == "opaque"
