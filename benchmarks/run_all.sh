@@ -1,14 +1,17 @@
 #!/usr/bin/env bash
 # Every benchmark of BENCHMARKS.md in one go; results as JSON lines under DIR.
 #   benchmarks/run_all.sh DIR [STEP ...]     (steps: light shadow skin glass trade batch target floor outputs
-#                                             write cpu profile cross peer peerplot demo)
+#                                             write cpu profile cross peer peerplot demo
+#                                             compute post types tree)
 # RAWK_COMMIT names the commit measured where .git is not the tree's own.
 # RAWK_STEP_TIMEOUT (seconds, default 900) bounds each step, so one slow step cannot
 # cost the others their results.
+# RAWK_BASE_TREE (a checkout's rawk/ and glsl/, for `tree`) is the tree whose per-stage times
+# the working tree's are held to.
 set -uo pipefail
 out=${1:?usage: benchmarks/run_all.sh DIR [STEP ...]}
 shift
-steps=${*:-light shadow skin glass trade batch target floor outputs write cpu profile cross peer peerplot demo}
+steps=${*:-light shadow skin glass trade batch target floor outputs write cpu profile cross peer peerplot demo compute post types}
 mkdir -p "$out"
 here=$(cd "$(dirname "$0")" && pwd)
 export PYTHONUNBUFFERED=1
@@ -38,7 +41,10 @@ want trade && timeout "$t" python3 "$here/trade.py" --width 320 --height 180 | t
 # Ray's actors only where Ray is installed (it is optional).
 modes=render,submit,batch1,batch2; python3 -c "import ray" 2>/dev/null && modes=$modes,ray
 want batch && timeout "$t" python3 "$here/batch_throughput.py" --modes "$modes" | tee "$out/batch_throughput.jsonl"
-want target && timeout "$t" python3 "$here/demo_target.py" --set shadow.cache_mb=256 | tee "$out/demo_target.jsonl"
+if want target; then
+  timeout "$t" python3 "$here/demo_target.py" --set shadow.cache_mb=256 | tee "$out/demo_target.jsonl"
+  timeout "$t" python3 "$here/demo_target.py" --set shadow.cache_mb=256 --sun --spots 8 | tee -a "$out/demo_target.jsonl"
+fi
 want floor && timeout "$t" python3 "$here/fill_floor.py" --width 1920 --height 1080 --lights 1024 | tee "$out/fill_floor.jsonl"
 want write && timeout "$t" python3 "$here/write_rate.py" | tee "$out/write_rate.jsonl"
 want cpu && timeout "$t" python3 "$here/cpu_cost.py" | tee "$out/cpu_cost.jsonl"
@@ -48,5 +54,10 @@ want cross && timeout "$t" python3 "$here/crossover.py" --plot "$out/crossover.p
 want peer && timeout "$t" python3 "$here/peer.py" --frames 10 --shadows | tee "$out/peer.txt"
 want peerplot && timeout "$t" python3 "$here/peer.py" --frames 10 --forward --no-throughput \
   --plot "$out/peer.png" | tee "$out/peer_forward.txt"
+want compute && timeout "$t" python3 "$here/compute_lights.py" --json "$out/compute_lights.jsonl" | tee "$out/compute_lights.txt"
+want post && timeout "$t" python3 "$here/compute_post.py" | tee "$out/compute_post.txt"
+want types && timeout "$t" python3 "$here/light_types.py" --width 1920 --height 1080 --frames 10 | tee "$out/light_types.jsonl"
+want tree && timeout "$t" python3 "$here/tree_times.py" "${RAWK_BASE_TREE:?tree needs RAWK_BASE_TREE}" \
+  "$here/.." --size 1920x1080 | tee "$out/tree_times.txt"
 want demo && timeout "$t" python3 -m rawk render -o "$out/demo.png" --width 1280 --height 720 --stats | tee "$out/demo_stats.json"
 exit 0
