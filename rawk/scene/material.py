@@ -11,6 +11,7 @@ and a material using none of them renders as it always did.
 from __future__ import annotations
 
 import numbers
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -77,29 +78,39 @@ def _optional(check):
 _IDENTITY_UV = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
 
 
-def _uv_transforms(value: Any) -> tuple | None:
-    """None, or {texture field: 2x3 affine uv matrix (6 numbers, row-major)} as a sorted
-    tuple of pairs (immutable); identity entries are dropped."""
+def _per_texture(value: Any, entry: Callable[[Any], Any], default: Any, what: str) -> tuple | None:
+    """None, or {texture field: ``entry(v)``} as a sorted tuple of pairs (immutable); entries
+    equal to ``default`` are dropped. ``what`` names a value in the error messages."""
     if value is None:
         return None
     pairs = value.items() if isinstance(value, dict) else value
     try:
         pairs = list(pairs)
     except TypeError:
-        raise Invalid(f"expected a dict of texture name to 6 numbers, got {show_value(value)}") from None
+        raise Invalid(f"expected a dict of texture name to {what}, got {show_value(value)}") from None
     out = {}
     for pair in pairs:
         if not isinstance(pair, (tuple, list)) or len(pair) != 2 or pair[0] not in MAPS:
             raise Invalid(f"expected texture names among {', '.join(MAPS)}, got {show_value(pair)}")
-        name, matrix = pair
-        flat = np.asarray(matrix, np.float64).reshape(-1) if isinstance(matrix, np.ndarray) else matrix
         try:
-            entry = vector(6)(list(flat) if isinstance(flat, np.ndarray) else flat)
+            checked = entry(pair[1])
         except Invalid as e:
-            raise Invalid(e.what, f"[{name!r}]{e.suffix}") from None
-        if entry != _IDENTITY_UV:
-            out[name] = entry
+            raise Invalid(e.what, f"[{pair[0]!r}]{e.suffix}") from None
+        if checked != default:
+            out[pair[0]] = checked
     return tuple(sorted(out.items())) or None
+
+
+def _uv_matrix(matrix: Any) -> tuple:
+    """A 2x3 affine uv matrix (6 numbers, row-major; an array of any shape is flattened)."""
+    if isinstance(matrix, np.ndarray):
+        matrix = list(np.asarray(matrix, np.float64).reshape(-1))
+    return vector(6)(matrix)
+
+
+def _uv_transforms(value: Any) -> tuple | None:
+    """None, or {texture field: 2x3 affine uv matrix} (identity entries dropped)."""
+    return _per_texture(value, _uv_matrix, _IDENTITY_UV, "6 numbers")
 
 
 class Sampler(NamedTuple):
@@ -137,26 +148,8 @@ def _sampler(value: Any) -> Sampler:
 
 
 def _samplers(value: Any) -> tuple | None:
-    """None, or {texture field: Sampler} as a sorted tuple of pairs (immutable); entries
-    equal to the default Sampler are dropped."""
-    if value is None:
-        return None
-    pairs = value.items() if isinstance(value, dict) else value
-    try:
-        pairs = list(pairs)
-    except TypeError:
-        raise Invalid(f"expected a dict of texture name to sampler, got {show_value(value)}") from None
-    out = {}
-    for pair in pairs:
-        if not isinstance(pair, (tuple, list)) or len(pair) != 2 or pair[0] not in MAPS:
-            raise Invalid(f"expected texture names among {', '.join(MAPS)}, got {show_value(pair)}")
-        try:
-            entry = _sampler(pair[1])
-        except Invalid as e:
-            raise Invalid(e.what, f"[{pair[0]!r}]{e.suffix}") from None
-        if entry != Sampler():
-            out[pair[0]] = entry
-    return tuple(sorted(out.items())) or None
+    """None, or {texture field: Sampler} (entries equal to the default Sampler dropped)."""
+    return _per_texture(value, _sampler, Sampler(), "sampler")
 
 
 _FILE_TEXTURE = "Model files and the Python API only (scene files name no such image)."
