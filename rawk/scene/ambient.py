@@ -18,8 +18,8 @@ from typing import Any, ClassVar, Union
 
 import numpy as np
 
-from rawk.scene.values import (Field, FieldError, Invalid, Vec3, direction, radiance, show_value,
-                               suggest, vector)
+from rawk.scene.values import (Field, FieldError, Invalid, Vec3, check_keys, direction, radiance,
+                               show_value, vector)
 
 _colour = vector(3, radiance)
 
@@ -50,12 +50,7 @@ class HemisphereAmbient:
 
 Ambient = Union[Vec3, HemisphereAmbient]
 _REQUIRED = tuple(f.name for f in fields(HemisphereAmbient) if f.default is MISSING)
-_KEYS = tuple(HemisphereAmbient._fields)
-
-
-def _key_suffix(key: Any) -> str:
-    text = key if isinstance(key, str) else str(key)
-    return f".{text}" if text.isidentifier() else f"[{show_value(text)}]"
+_OPTIONAL = tuple(f.name for f in fields(HemisphereAmbient) if f.default is not MISSING)
 
 
 def ambient_value(value: Any) -> Ambient:
@@ -68,14 +63,7 @@ def ambient_value(value: Any) -> Ambient:
             return _colour(value)
         raise Invalid(f"expected a list of 3 numbers ({radiance.desc} each) or an object of "
                       f"'sky', 'ground' and 'up', got {show_value(value)}")
-    for key in value:
-        if key not in _KEYS:
-            listed = ", ".join(f"'{k}'" for k in _KEYS)
-            raise Invalid(f"unknown key{suggest(key, _KEYS)}; expected one of {listed}",
-                          _key_suffix(key))
-    for key in _REQUIRED:
-        if key not in value:
-            raise Invalid(f"missing required key '{key}'")
+    check_keys(value, _REQUIRED, _OPTIONAL)
     try:
         return HemisphereAmbient(**value)
     except FieldError as e:

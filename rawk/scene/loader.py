@@ -25,8 +25,8 @@ from rawk.scene.lights import LIGHT_TYPES, Light
 from rawk.scene.material import Material
 from rawk.scene.scene import Scene
 from rawk.scene.transforms import transform_matrix
-from rawk.scene.values import (FieldError, Invalid, choice, file_keys, matrix4, show_value,
-                               string, suggest)
+from rawk.scene.values import (FieldError, Invalid, check_keys, choice, file_keys, key_suffix,
+                               matrix4, show_value, string, suggest)
 from rawk.settings import validate_overrides
 
 # Scene files this large are certainly not hand-written scenes; refuse before parsing.
@@ -96,7 +96,7 @@ class _SceneSettingsError(SceneError, SettingsError):
 
 
 def _key_path(path: str, key: str) -> str:
-    return f"{path}.{key}" if key.isidentifier() else f"{path}[{json.dumps(key)}]"
+    return path + key_suffix(key)
 
 
 # The keys of each object of a scene file, from the fields of the class it builds (what
@@ -132,16 +132,10 @@ class _Loader:
                optional: tuple[str, ...] = ()) -> dict[str, Any]:
         if not isinstance(value, dict):
             self.fail(path, f"expected an object, got {show_value(value)}")
-        allowed = required + optional
-        for key in value:
-            if key not in allowed:
-                listed = ", ".join(f"'{k}'" for k in allowed)
-                hint = suggest(key, allowed) if len(key) < 100 else ""
-                self.fail(_key_path(path, show(key, 60)),
-                          f"unknown key{hint}; expected one of {listed}")
-        for key in required:
-            if key not in value:
-                self.fail(path, f"missing required key '{key}'")
+        try:
+            check_keys(value, required, optional)
+        except Invalid as e:
+            self.fail(path + e.suffix, e.what)
         return value
 
     def build(self, make: Callable[..., Any], path: str, **kwargs: Any) -> Any:

@@ -20,6 +20,7 @@ import numpy as np
 from PIL import Image
 
 from rawk.errors import SceneError
+from rawk.paths import show
 
 Vec3 = tuple[float, float, float]
 
@@ -55,6 +56,27 @@ def show_value(value: Any) -> str:
 def suggest(name: str, options) -> str:
     close = difflib.get_close_matches(str(name), list(options), n=1)
     return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def key_suffix(key: Any) -> str:
+    """The JSON path step to ``key`` of an object: ``.key``, or ``["a key"]`` where it is not
+    an identifier."""
+    text = str(key)
+    return f".{text}" if text.isidentifier() else f"[{json.dumps(text)}]"
+
+
+def check_keys(value: Any, required: tuple[str, ...] = (), optional: tuple[str, ...] = ()) -> None:
+    """Raise Invalid for a key of the object ``value`` outside ``required`` + ``optional``
+    (its suffix the key's path step) or for a missing required key."""
+    allowed = required + optional
+    for key in value:
+        if key not in allowed:
+            listed = ", ".join(f"'{k}'" for k in allowed)
+            hint = suggest(key, allowed) if len(str(key)) < 100 else ""
+            raise Invalid(f"unknown key{hint}; expected one of {listed}", key_suffix(show(key, 60)))
+    for key in required:
+        if key not in value:
+            raise Invalid(f"missing required key '{key}'")
 
 
 def number(lo: float | None = None, hi: float | None = None, *,
