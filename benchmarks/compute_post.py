@@ -100,13 +100,12 @@ def timed(ctx, go, reps: int) -> tuple[float, float]:
     return float(np.median(gpu)), float(np.median(wall))
 
 
-def fragment_ms(ctx, body, div, dtype, w, h, reps) -> tuple[float, float]:
+def fragment_ms(ctx, textures, body, div, dtype, w, h, reps) -> tuple[float, float]:
     prog = ctx.program(
         vertex_shader="#version 330\nin vec2 p; void main() { gl_Position = vec4(p, 0.0, 1.0); }",
         fragment_shader="#version 330\n" + SAMPLERS + "out vec4 o;\nvoid main() {\n"
                         "    ivec2 c = ivec2(gl_FragCoord.xy); vec4 result;" + body + "\n    o = result;\n}")
     vao = ctx.vertex_array(prog, [(ctx.buffer(np.array([-1, -1, 3, -1, -1, 3], "f4")), "2f", "p")])
-    textures = inputs(ctx, w, h)
     fbo = ctx.framebuffer([ctx.texture((w // div, h // div), 4, dtype=dtype)])
 
     def go():
@@ -116,7 +115,7 @@ def fragment_ms(ctx, body, div, dtype, w, h, reps) -> tuple[float, float]:
     return timed(ctx, go, reps)
 
 
-def compute_ms(ctx, body, div, dtype, w, h, reps) -> tuple[float, float]:
+def compute_ms(ctx, textures, body, div, dtype, w, h, reps) -> tuple[float, float]:
     fmt = "rgba16f" if dtype == "f2" else "rgba8"
     ow, oh = w // div, h // div
     cs = ctx.compute_shader(
@@ -124,7 +123,6 @@ def compute_ms(ctx, body, div, dtype, w, h, reps) -> tuple[float, float]:
         f"layout({fmt}, binding = 0) writeonly uniform image2D o;\nvoid main() {{\n"
         f"    ivec2 c = ivec2(gl_GlobalInvocationID.xy);\n    if (c.x >= {ow} || c.y >= {oh}) return;\n"
         "    vec4 result;" + body + "\n    imageStore(o, c, result);\n}")
-    textures = inputs(ctx, w, h)
     out = ctx.texture((ow, oh), 4, dtype=dtype)
 
     def go():
@@ -142,10 +140,11 @@ def main() -> None:
     args = ap.parse_args()
     w, h = args.width, args.height
     ctx = moderngl.create_context(standalone=True, backend="egl", require=430)
+    textures = inputs(ctx, w, h)     # the same inputs for every pattern and path
     rows = []
     for name, (div, dtype, body) in PATTERNS.items():
-        frag = fragment_ms(ctx, body, div, dtype, w, h, args.reps)
-        comp = compute_ms(ctx, body, div, dtype, w, h, args.reps)
+        frag = fragment_ms(ctx, textures, body, div, dtype, w, h, args.reps)
+        comp = compute_ms(ctx, textures, body, div, dtype, w, h, args.reps)
         rows.append((name, frag, comp))
         print(json.dumps({"pattern": name, "w": w, "h": h, "fragment_gpu_ms": round(frag[0], 4),
                           "compute_gpu_ms": round(comp[0], 4), "fragment_wall_ms": round(frag[1], 4),
