@@ -179,7 +179,7 @@ _DEFAULT = Sampler()
 
 
 class GpuScene:
-    def __init__(self, ctx: moderngl.Context, gl: RawGL | None = None) -> None:
+    def __init__(self, ctx: moderngl.Context, gl: RawGL) -> None:
         self.ctx, self._gl = ctx, gl
         self.meshes: dict[int, GpuMesh] = {}
         # (id(image), sRGB, Sampler) -> (image, texture): colour is decoded from sRGB, maps are not
@@ -242,7 +242,6 @@ class GpuScene:
             tex.filter = (_MIN[sampler.min], _MAG[sampler.mag])
             tex.repeat_x = tex.repeat_y = True
             if sampler.wrap_s != "repeat" or sampler.wrap_t != "repeat":
-                self._gl = self._gl or RawGL()
                 self._gl.texture_wrap(tex.glo, sampler.wrap_s, sampler.wrap_t)
             entry = (image, tex)
             self.textures[(id(image), srgb, sampler)] = entry
