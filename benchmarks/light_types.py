@@ -170,11 +170,6 @@ def spot_shadows_on(args, info, path: str) -> None:
                           "ratio_to_six": round(t["shadows"] / ms[1]["shadows"], 3), **info}), flush=True)
 
 
-def unit(v) -> tuple[float, float, float]:
-    v = np.asarray(v, float)
-    return tuple(v / np.linalg.norm(v))
-
-
 def spot_faces(args, info) -> None:
     """How many cube faces a spot's map takes, and what each costs: the case for (or against)
     one perspective map per spot, which would draw the cone's occluders once."""
@@ -192,7 +187,8 @@ def spot_faces(args, info) -> None:
                           "perspective_texel_ratio": round(float(np.tan(np.radians(outer))), 3), **info}),
               flush=True)
     # One spot of 35 degrees among the spheres, its axis at a face's centre, an edge, a corner.
-    aims = {"face": (0.0, -1.0, 0.0), "edge": unit((0.0, -1.0, 1.0)), "corner": unit((1.0, -1.0, 1.0))}
+    # (a spot's direction is normalised on input)
+    aims = {"face": (0.0, -1.0, 0.0), "edge": (0.0, -1.0, 1.0), "corner": (1.0, -1.0, 1.0)}
     settings = rawk.Settings(**{"shadow.resolution": res, "shadow.path": "gs"})
     scenes = [occluded(rawk.SpotLight((0.0, 2.5, 0.0), d, 25.0, 35.0, 6.0, shadows=True)) for d in aims.values()]
     renderers = [rawk.Renderer(args.width, args.height, settings=settings) for _ in scenes]
