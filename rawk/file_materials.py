@@ -124,11 +124,12 @@ class FileMaterials:
         self._images: dict[int, tuple[object, np.ndarray]] = {}
         self._warned: set[str] = set()
 
-    def _warn(self, topic: str, what: str) -> None:
-        """One warning per file and topic: a file repeating a problem says it once."""
+    def _warn(self, topic: str, what: str, depth: int = 0) -> None:
+        """One warning per file and topic: a file repeating a problem says it once. It points
+        at the caller of :meth:`kwargs`, from a method ``depth`` calls below ``_pbr``/``_mtl``."""
         if topic not in self._warned:
             self._warned.add(topic)
-            warnings.warn(f"{self.path}: {what}", RawkWarning, stacklevel=4)
+            warnings.warn(f"{self.path}: {what}", RawkWarning, stacklevel=4 + depth)
 
     def _sampler(self, info: dict, label: str, attr: str) -> dict:
         """The Sampler fields (a dict; {} for the default) of a texture info's sampler."""
@@ -151,7 +152,8 @@ class FileMaterials:
                 bad.append(f"{key} {value!r}")
         if bad:
             self._warn("sampler", f"material '{label}': the sampler of its {attr} has "
-                       f"{', '.join(bad)}, which glTF does not define; read as REPEAT / LINEAR")
+                       f"{', '.join(bad)}, which glTF does not define; read as REPEAT / LINEAR",
+                       depth=1)
         return out
 
     def _array(self, image, what: str, name: str) -> np.ndarray:
@@ -174,6 +176,8 @@ class FileMaterials:
             out.update(self._mtl(source, name, textured))
         elif source is not None and isinstance(getattr(source, "name", None), str):
             out["name"] = source.name
+        if out.get("kind") == "transparent" and (dropped := _unused_when_blended(out)):
+            self._warn("blended", _blended_message(out["name"], dropped), depth=-1)
         return out
 
     # -- glTF -----------------------------------------------------------------------------
@@ -239,8 +243,6 @@ class FileMaterials:
             out["uv_transforms"] = transforms
         if samplers:
             out["samplers"] = samplers
-        if mode == "BLEND" and (dropped := _unused_when_blended(out)):
-            self._warn("blended", _blended_message(label, dropped))
         return out
 
     # -- OBJ/MTL --------------------------------------------------------------------------
@@ -273,8 +275,6 @@ class FileMaterials:
                 if bump is not None:
                     image, factor = bump
                     out["normal_map"] = _height_to_normals(image, factor) if _grey(image) else image
-        if out.get("kind") == "transparent" and (dropped := _unused_when_blended(out)):
-            self._warn("blended", _blended_message(out.get("name", ""), dropped))
         return out
 
     def _mtl_image(self, tokens, name: str) -> tuple[np.ndarray, float] | None:
