@@ -26,7 +26,6 @@ uniform sampler2D s_albedo;
 uniform sampler2D s_lights;   // RGBA32F, LIGHT_TEXELS texels a light, PER_ROW lights a row (transparent.py)
 uniform int u_first;
 uniform int u_count;
-uniform float u_bias;
 uniform int u_sun_count;              // directional lights (lighting/sun.frag's arrays)
 uniform vec3 u_sun_dir[MAX_SUNS];     // unit direction of travel, world
 uniform vec3 u_sun_color[MAX_SUNS];
@@ -66,8 +65,7 @@ void main() {
         if (!light_terms(p, n, u_power, t0.xyz, to_unit, vec2(t1.w, t2.w), t)) continue;
         float vis = 1.0;
         if (t4.w >= 0.0) {
-            vec3 lv = p - t0.xyz;
-            vec3 l = lv + n * (u_bias * 2.0 * length(lv) / u_shadow_res);
+            vec3 l = shadow_offset(p - t0.xyz, n);
             vis = shadow_visibility(l, length(l) / t0.w, int(t4.w));
         }
         lit += vis * t.diffuse * t4.rgb * (albedo + t.specular * u_specular);

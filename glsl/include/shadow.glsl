@@ -11,10 +11,17 @@
 uniform sampler2DArray s_shadow;
 uniform float u_shadow_res;
 uniform float u_esm_k;
+uniform float u_bias;        // normal offset, in shadow-map texels at the receiver
 
 float esm(float z, float d) {
     // exp(80) is finite in fp32 and already makes V = 0; the cap only keeps inf out.
     return clamp(2.0 - exp(min(u_esm_k * (z - d), 80.0)), 0.0, 1.0);
+}
+
+// l (receiver relative to the light centre) moved u_bias texels along the receiver's unit
+// normal n, against acne: a texel at distance r on a face centre spans 2r / res.
+vec3 shadow_offset(vec3 l, vec3 n) {
+    return l + n * (u_bias * 2.0 * length(l) / u_shadow_res);
 }
 
 // l: receiver relative to the light centre, world axes; z: |l| / extent.

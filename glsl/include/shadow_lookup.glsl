@@ -21,11 +21,7 @@
 // ---------------------------------------------------------------------------------------
 #include "shadow.glsl"
 
-uniform float u_bias;
-
 float rawk_shadow(vec3 p, vec3 n, vec3 light_pos, float extent, int first_layer) {
-    vec3 lv = p - light_pos;
-    // As the light pass: the texel footprint at distance r on a face centre is 2r/res.
-    vec3 l = lv + n * (u_bias * 2.0 * length(lv) / u_shadow_res);
+    vec3 l = shadow_offset(p - light_pos, n);   // the built-in passes' normal offset
     return shadow_visibility(l, length(l) / extent, first_layer);
 }

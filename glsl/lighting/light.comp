@@ -30,7 +30,6 @@
 #if SHADOWS
 #include "shadow.glsl"
 uniform mat3 u_view_to_world;   // rotation part of the inverse view matrix
-uniform float u_bias;           // normal offset, in shadow-map texels at the receiver
 #endif
 
 layout(local_size_x = TILE, local_size_y = TILE) in;
@@ -187,10 +186,7 @@ void main() {
                 float vis = 1.0;
 #if SHADOWS
                 if (l3.w >= 0.0) {
-                    // light.frag's lookup: normal offset of u_bias texels at the receiver.
-                    vec3 lv = p - l0.xyz;
-                    vec3 offset = n * (u_bias * 2.0 * length(lv) / u_shadow_res);
-                    vec3 l_world = u_view_to_world * (lv + offset);
+                    vec3 l_world = u_view_to_world * shadow_offset(p - l0.xyz, n);
                     vis = shadow_visibility(l_world, length(l_world) / tile_extent[k], int(l3.w));
                     if (vis <= 0.0) continue;        // light.frag discards: adds nothing
                 }

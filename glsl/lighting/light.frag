@@ -10,7 +10,6 @@
 #if SHADOWS
 #include "shadow.glsl"
 uniform mat3 u_view_to_world;   // rotation part of the inverse view matrix
-uniform float u_bias;           // normal offset, in shadow-map texels at the receiver
 flat in vec2 g_shadow;          // (first layer, extent)
 #endif
 
@@ -48,10 +47,7 @@ void main() {
     if (!light_terms(p, n, np.w, g_center, g_to_unit, g_cone, t)) discard;
     float vis = 1.0;
 #if SHADOWS
-    // Normal offset against acne: texel footprint at distance r on a face centre is 2r/res.
-    vec3 lv = p - g_center;
-    vec3 offset = n * (u_bias * 2.0 * length(lv) / u_shadow_res);
-    vec3 l_world = u_view_to_world * (lv + offset);
+    vec3 l_world = u_view_to_world * shadow_offset(p - g_center, n);
     vis = shadow_visibility(l_world, length(l_world) / g_shadow.y, int(g_shadow.x));
     if (vis <= 0.0) discard;
 #endif
