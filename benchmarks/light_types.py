@@ -106,15 +106,23 @@ def bound(args, info) -> None:
     for scene in scenes:
         with rawk.Renderer(args.width, args.height, settings=settings) as r:
             counts.append(int(light_fragments(r, scene).sum()))
-    renderers = [rawk.Renderer(args.width, args.height, settings=rawk.Settings()) for _ in scenes]
+    # The same two floors through the tiled pass: (light, tile) pairs and the light pass.
+    pairs = []
+    for scene in scenes:
+        with rawk.Renderer(args.width, args.height, settings=rawk.Settings(light_bounds="tiled")) as r:
+            pairs.append(r.render(scene, outputs=("color",)).stats["light_tile_pairs"])
+    renderers = [rawk.Renderer(args.width, args.height, settings=rawk.Settings(light_bounds=bounds))
+                 for bounds in ("gs", "tiled") for _ in scenes]
     try:
-        ms = interleaved(renderers, scenes, args.frames)
+        ms = interleaved(renderers, scenes * 2, args.frames)
     finally:
         for r in renderers:
             r.close()
     print(json.dumps({"kind": "bound", "lights": 64, "cone_fragments": counts[0],
                       "sphere_fragments": counts[1], "ratio": round(counts[0] / counts[1], 3),
                       "cone_lighting_ms": ms[0]["lighting"], "sphere_lighting_ms": ms[1]["lighting"],
+                      "cone_tile_pairs": pairs[0], "sphere_tile_pairs": pairs[1],
+                      "cone_tiled_lighting_ms": ms[2]["lighting"], "sphere_tiled_lighting_ms": ms[3]["lighting"],
                       **info}), flush=True)
 
 

@@ -134,6 +134,12 @@ def test_a_spots_box_is_within_its_spheres_and_drops_nothing_it_lights(gl_ctx, r
     full = render(scene, 64, 48, light_bounds="fullscreen", **EXACT)
     assert bounded.hdr.max() > 0.05
     np.testing.assert_allclose(bounded.hdr, full.hdr, rtol=0, atol=1e-6)
+    # The tiled pass bins the spot by the same cone box: fewer tiles than its sphere's, and
+    # still every pixel it lights.
+    tiled = render(scene, 64, 48, light_bounds="tiled", light_tile=4, **EXACT)
+    sphere_tiled = render(sphere, 64, 48, light_bounds="tiled", light_tile=4, **EXACT)
+    assert 0 < tiled.stats["light_tile_pairs"] < sphere_tiled.stats["light_tile_pairs"], name
+    np.testing.assert_allclose(tiled.hdr, full.hdr, rtol=1e-4, atol=1e-6)
 
 
 def spot_shadow_scene(spot):

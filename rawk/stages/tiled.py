@@ -5,12 +5,14 @@ Where many lights cover the same pixels, per-light blending is the light pass's 
 light re-reads the G-buffer and read-modify-writes the light buffer); the tiled pass reads
 the G-buffer once and sums in registers (fp32), writing the light buffer once (the approach
 of tiled/clustered shading, e.g. The-Forge; GL 3.3 has no compute shaders, so the lists are
-binned on the CPU). Each light's box is the exact screen box of its ellipsoid, the one
-``glsl/lighting/light.geom`` builds; a tile's list is a bit mask over the frame's
+binned on the CPU). Each light's box is the one ``glsl/lighting/light.geom`` builds: the
+exact screen box of its ellipsoid, held for a spot to the box of its cone's hull; a tile's list is a bit mask over the frame's
 unshadowed lights. Shadowed lights keep their per-light boxes (they are drawn per batch of
 cube maps after this pass).
 """
 from __future__ import annotations
+
+import math
 
 import moderngl
 import numpy as np
@@ -48,7 +50,7 @@ def light_boxes(data: np.ndarray, view_matrix: np.ndarray, proj: np.ndarray, nea
     its view-space centre and unit-sphere map. The box is the ellipsoid's exact screen box
     (its dual quadric's tangent planes), one pixel wider against rounding; the whole viewport
     when the eye is inside the ellipsoid or it crosses the near plane (as light.geom). A
-    spot's is its sphere's: light.geom's tighter cone box is not binned here."""
+    spot's is held to its cone's box too (cone_boxes)."""
     w, h = size
     n = len(data)
     v3 = view_matrix[:3, :3]
@@ -75,11 +77,52 @@ def light_boxes(data: np.ndarray, view_matrix: np.ndarray, proj: np.ndarray, nea
     hi = np.minimum(np.maximum(r0, r1) + pixel, 1.0)
     lo[full], hi[full] = -1.0, 1.0
     visible &= full | (lo < hi).all(axis=1)
+    spot = data[:, 16] > -1.0
+    if spot.any():
+        clo, chi, hit = cone_boxes(centre[spot], axes[spot], data[spot, 16].astype(np.float64), proj, near)
+        lo[spot] = np.maximum(lo[spot], np.maximum(clo - pixel, -1.0))
+        hi[spot] = np.minimum(hi[spot], np.minimum(chi + pixel, 1.0))
+        visible[spot] &= hit & (lo[spot] < hi[spot]).all(axis=1)
     scale = np.array([w, h]) / 2.0
     boxes = np.empty((n, 4), np.int64)
     boxes[:, :2] = np.clip(np.floor((lo + 1.0) * scale), 0, [w - 1, h - 1])
     boxes[:, 2:] = np.clip(np.ceil((hi + 1.0) * scale) - 1, 0, [w - 1, h - 1])
     return boxes, visible, (centre, to_unit)
+
+
+def cone_boxes(centre: np.ndarray, axes: np.ndarray, cos_outer: np.ndarray, proj: np.ndarray,
+               near: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """light.geom's cone_box for m spots (view-space centres, semi-axis columns, the axis
+    along column 2): the NDC box of the hull of the apex, an octagon round the circle where
+    the cone meets the sphere and that octagon at the sphere's reach, clipped to the near
+    plane; and whether any of the hull is in front of it."""
+    m = len(centre)
+    sin_outer = np.sqrt(np.maximum(1.0 - cos_outer * cos_outer, 0.0))
+    spread = sin_outer / math.cos(math.pi / 8.0) * 1.0001          # circumscribed octagon
+    phi = np.arange(8) * (math.pi / 4.0)
+    side = spread[:, None, None] * (np.cos(phi)[None, :, None] * axes[:, None, :, 0]
+                                    + np.sin(phi)[None, :, None] * axes[:, None, :, 1])
+    low = centre[:, None] + cos_outer[:, None, None] * axes[:, None, :, 2] + side    # (m, 8, 3)
+    high = centre[:, None] + axes[:, None, :, 2] + side
+    apex = np.repeat(centre[:, None], 8, axis=1)
+    ring = np.roll(np.arange(8), -1)
+    corners = np.concatenate([centre[:, None], low, high], axis=1)
+    ends = [(apex, low), (low, low[:, ring]), (low, high), (high, high[:, ring])]
+    sa = np.concatenate([a[..., 2] + near for a, _ in ends], axis=1)    # < 0: in front
+    sb = np.concatenate([b[..., 2] + near for _, b in ends], axis=1)
+    a = np.concatenate([a for a, _ in ends], axis=1)
+    b = np.concatenate([b for _, b in ends], axis=1)
+    cross = (sa < 0.0) != (sb < 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(cross, sa / (sa - sb), 0.0)
+    points = np.concatenate([corners, a + t[..., None] * (b - a)], axis=1)
+    keep = np.concatenate([corners[..., 2] + near <= 0.0, cross], axis=1)
+    clip = np.concatenate([points, np.ones(points.shape[:2] + (1,))], axis=2) @ proj.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ndc = clip[..., :2] / clip[..., 3:4]
+    lo = np.where(keep[..., None], ndc, np.inf).min(axis=1)
+    hi = np.where(keep[..., None], ndc, -np.inf).max(axis=1)
+    return lo.reshape(m, 2), hi.reshape(m, 2), keep.any(axis=1)
 
 
 def tile_masks(boxes: np.ndarray, visible: np.ndarray, size: tuple[int, int], tile: int) -> np.ndarray:
