@@ -106,15 +106,15 @@ def bound(args, info) -> None:
     for scene in scenes:
         with rawk.Renderer(args.width, args.height, settings=settings) as r:
             counts.append(int(light_fragments(r, scene).sum()))
-    # The same two floors through the tiled pass: (light, tile) pairs and the light pass.
+    # The same two floors through the tiled pass ((light, tile) pairs) and the compute pass.
     pairs = []
     for scene in scenes:
         with rawk.Renderer(args.width, args.height, settings=rawk.Settings(light_bounds="tiled")) as r:
             pairs.append(r.render(scene, outputs=("color",)).stats["light_tile_pairs"])
     renderers = [rawk.Renderer(args.width, args.height, settings=rawk.Settings(light_bounds=bounds))
-                 for bounds in ("gs", "tiled") for _ in scenes]
+                 for bounds in ("gs", "tiled", "compute") for _ in scenes]
     try:
-        ms = interleaved(renderers, scenes * 2, args.frames)
+        ms = interleaved(renderers, scenes * 3, args.frames)
     finally:
         for r in renderers:
             r.close()
@@ -123,6 +123,7 @@ def bound(args, info) -> None:
                       "cone_lighting_ms": ms[0]["lighting"], "sphere_lighting_ms": ms[1]["lighting"],
                       "cone_tile_pairs": pairs[0], "sphere_tile_pairs": pairs[1],
                       "cone_tiled_lighting_ms": ms[2]["lighting"], "sphere_tiled_lighting_ms": ms[3]["lighting"],
+                      "cone_compute_lighting_ms": ms[4]["lighting"], "sphere_compute_lighting_ms": ms[5]["lighting"],
                       **info}), flush=True)
 
 

@@ -140,6 +140,9 @@ def test_a_spots_box_is_within_its_spheres_and_drops_nothing_it_lights(gl_ctx, r
     sphere_tiled = render(sphere, 64, 48, light_bounds="tiled", light_tile=4, **EXACT)
     assert 0 < tiled.stats["light_tile_pairs"] < sphere_tiled.stats["light_tile_pairs"], name
     np.testing.assert_allclose(tiled.hdr, full.hdr, rtol=1e-4, atol=1e-6)
+    # The compute pass culls the spot by the sphere round its cone's sector, dropping nothing.
+    compute = render(scene, 64, 48, light_bounds="compute", **EXACT)
+    np.testing.assert_allclose(compute.hdr, full.hdr, rtol=1e-4, atol=1e-6)
 
 
 def spot_shadow_scene(spot):

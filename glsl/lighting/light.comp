@@ -99,6 +99,17 @@ bool reaches(vec3 c, mat3 a, vec2 kmin, vec2 kmax, float zmin, float zmax) {
     return c.z - rz <= -zmin + slack && c.z + rz >= -zmax - slack;
 }
 
+// A spot lights only the sector of its sphere (radius r) inside its cone (half-angle t about
+// semi-axis 2): the smallest sphere round that sector, as the light's scaled about a point of
+// its axis. Under 45 degrees it passes through the apex and the rim (centre r / (2 cos t) up
+// the axis, that radius); from 45 on it is the rim's own (centre r cos t, radius r sin t).
+void cone_sphere(inout vec3 c, inout mat3 a, float cos_outer) {
+    bool narrow = cos_outer > 0.70710678;
+    float up = narrow ? 0.5 / cos_outer : cos_outer;
+    c += up * a[2];
+    a *= narrow ? up : sqrt(max(1.0 - cos_outer * cos_outer, 0.0));
+}
+
 void main() {
     ivec2 texel = ivec2(gl_GlobalInvocationID.xy);
     bool inside = all(lessThan(texel, u_size));
@@ -148,8 +159,10 @@ void main() {
                 int i = chunk + int(j);
                 if (i >= u_count) break;
                 int b = 7 * (u_first + i);
+                vec3 c = u_lights[b].xyz;
                 mat3 a = mat3(u_lights[b + 4].xyz, u_lights[b + 5].xyz, u_lights[b + 6].xyz);
-                if (reaches(u_lights[b].xyz, a, kmin, kmax, zmin, zmax))
+                if (u_lights[b + 6].w > -1.0) cone_sphere(c, a, u_lights[b + 6].w);
+                if (reaches(c, a, kmin, kmax, zmin, zmax))
                     atomicOr(tile_mask[j >> 5u], 1u << (j & 31u));
             }
             barrier();
