@@ -108,12 +108,13 @@ class LightingSettings(_Group):
         presets="full", choices=("full", "compact"))
     light_bounds: str = option(
         "How a light is rasterised: `gs` is the screen box of its ellipsoid built in a geometry "
-        "shader (full screen when the camera is inside); `fullscreen` shades every pixel for "
+        "shader (full screen when the camera is inside), held for a spot to its cone's box; `fullscreen` shades every pixel for "
         "every light (the unbounded comparison); `tiled` bins the same boxes into "
         "`light_tile`-pixel tiles on the CPU and shades each pixel once, looping over its "
         "tile's lights (no per-light blending; shadowed lights keep `gs` boxes); `compute` "
         "does the same in a GL 4.3 compute shader with the lists built on the GPU (16-pixel "
-        "tiles culled against their depth range, shadowed lights included), and runs `gs` "
+        "tiles culled against their depth range, a spot by the sphere round its cone, shadowed "
+        "lights included), and runs `gs` "
         "where the context has no GL 4.3; `auto` the one of `gs`, `tiled` and `compute` "
         "measured fastest on this GPU (on the first frame of at least 256x256 with 4 "
         "unshadowed lights; `gs` until then), remembered like `shadow.path`.",
