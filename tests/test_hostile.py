@@ -266,6 +266,24 @@ def test_the_largest_accepted_colours_stay_finite(render):
     assert np.isfinite(frame.hdr).all() and frame.hdr.max() > 1e4
 
 
+@pytest.mark.parametrize("bounds", ["gs", "tiled", "compute"])
+def test_a_light_at_float32s_edge_adds_nothing_and_warns_nothing(render, bounds):
+    # Its view-space centre (y and z mixed by the camera's rotation) is past fp32's range.
+    def scene(far_light: bool) -> rawk.Scene:
+        s = rawk.Scene(camera=rawk.Camera(position=(0, 2, 4), target=(0, 0, 0)))
+        s.add_mesh(primitive("plane", size=[6, 6]), material=rawk.Material(albedo=(0.6, 0.6, 0.6)))
+        s.add_light(rawk.PointLight(position=(0.5, 1.0, 0.0), radius=5.0))
+        if far_light:
+            s.add_light(rawk.PointLight(position=(-1.0, 3e38, 3e38), radius=1e4))
+        return s
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        frame = render(scene(True), 16, 12, light_bounds=bounds, light_buffer="rgba32f")
+    near = render(scene(False), 16, 12, light_bounds=bounds, light_buffer="rgba32f")
+    assert near.hdr.max() > 0.05
+    np.testing.assert_allclose(frame.hdr, near.hdr, rtol=1e-5, atol=1e-6)
+
+
 @pytest.mark.parametrize("case", ["bigint", "bigint-job", "deep", "deep-job", "nul", "surrogate",
                                   "nul-job", "surrogate-out", "newline"])
 def test_hostile_json_gives_the_one_line_error(tmp_path, capsys, case):

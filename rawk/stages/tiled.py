@@ -25,6 +25,7 @@ from ..errors import ContextError
 # light is among them, a fifth vec4 holds each light's cone (CONE_VEC4S).
 VEC4S = 4
 CONE_VEC4S = 5
+F32_MAX = float(np.finfo(np.float32).max)
 
 
 def block_lights(ctx) -> int:
@@ -173,7 +174,8 @@ class TiledLights:
         words, ty, tx = masks.shape[0] - 1, masks.shape[1], masks.shape[2]
         n = len(data)
         packed = np.zeros((-(-n // per_block) * per_block, vec4s, 4), np.float32)
-        packed[:n, 0, :3] = centre
+        # A view-space centre past fp32's range is clipped, not cast to inf with a warning.
+        packed[:n, 0, :3] = np.clip(centre, -F32_MAX, F32_MAX)
         packed[:n, 1:4, :3] = to_unit.transpose(0, 2, 1)   # columns, as mat3() takes them
         packed[:n, 0:3, 3] = data[:, 12:15]                # colour * intensity
         if vec4s == CONE_VEC4S:
