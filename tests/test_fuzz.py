@@ -1,9 +1,12 @@
 """Property tests: any input to the scene loader or the settings parser either loads or
-raises the documented error type -- never anything else. Fixed seed, bounded examples."""
+raises the documented error type -- never anything else -- and a scene that loads renders
+finite on every light path. Fixed seed, bounded examples."""
 from __future__ import annotations
 
 import json
+import warnings
 
+import numpy as np
 from hypothesis import HealthCheck, example, given, seed, settings
 from hypothesis import strategies as st
 
@@ -63,6 +66,49 @@ def test_scene_loader_loads_or_raises_scene_error(data):
         assert str(e).startswith("fuzz.json"), str(e)
     else:
         assert isinstance(scene, rawk.Scene)
+
+
+def lit_scene():
+    """A floor and a sphere under one to four lights of every type, their numbers drawn from
+    the ordinary and the extreme (up to fp32's edge)."""
+    coord = st.one_of(st.floats(-5, 5), st.sampled_from([0.0, 1e-30, 1e30, -1e30, 3e38, -3e38]))
+    vec = st.lists(coord, min_size=3, max_size=3)
+    reach = st.sampled_from([1e-6, 0.5, 5.0, 1e4, 1e30])
+    extra = {"shadows": st.booleans(), "intensity": st.sampled_from([0.0, 1.0, 1e4])}
+    light = st.one_of(
+        st.fixed_dictionaries({"type": st.just("point"), "position": vec, "radius": reach}, optional=extra),
+        st.fixed_dictionaries({"type": st.just("spot"), "position": vec, "direction": vec, "radius": reach,
+                               "outer_angle": st.sampled_from([1e-3, 10.0, 45.0, 89.999]),
+                               "inner_angle": st.sampled_from([0.0, 1e-3, 5.0])}, optional=extra),
+        st.fixed_dictionaries({"type": st.just("directional"), "direction": vec}, optional=extra),
+        st.fixed_dictionaries({"type": st.just("ellipsoid"), "position": vec,
+                               "radii": st.lists(st.sampled_from([1e-4, 0.5, 2.0, 1e5]), min_size=3, max_size=3)},
+                              optional=extra))
+    return st.fixed_dictionaries({
+        "rawk_scene": st.just(1),
+        "camera": st.just({"position": [0, 2, 6], "target": [0, 1, 0]}),
+        "meshes": st.just([{"primitive": "plane", "size": [4, 4]},
+                           {"primitive": "sphere", "radius": 0.5, "transform": {"translation": [0, 1, 0]}}]),
+        "lights": st.lists(light, min_size=1, max_size=4)})
+
+
+@seed(20261222)
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(lit_scene())
+# Found by a longer search: a view-space centre past fp32's range warned when the tiled pass packed it.
+@example({"rawk_scene": 1, "camera": {"position": [0, 2, 6], "target": [0, 1, 0]},
+          "lights": [{"type": "point", "position": [-1.0, 3e38, 3e38], "radius": 1e4}]})
+def test_a_scene_that_loads_renders_finite_and_warns_nothing_on_every_light_path(gl_ctx, data):
+    try:
+        scene = rawk.Scene.from_dict(data, source="fuzz.json")
+    except rawk.SceneError:
+        return
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        for bounds in ("gs", "tiled", "compute"):
+            with rawk.Renderer(16, 12, settings=Settings(light_bounds=bounds), ctx=gl_ctx, strict_gl=True) as r:
+                frame = r.render(scene, outputs=("hdr",))
+            assert np.isfinite(frame.hdr).all(), bounds
 
 
 KNOWN = [k for k, _ in options()]
