@@ -107,13 +107,11 @@ def bound(args, info) -> None:
         with rawk.Renderer(args.width, args.height, settings=settings) as r:
             counts.append(int(light_fragments(r, scene).sum()))
     # The same two floors through the tiled pass ((light, tile) pairs) and the compute pass.
-    pairs = []
-    for scene in scenes:
-        with rawk.Renderer(args.width, args.height, settings=rawk.Settings(light_bounds="tiled")) as r:
-            pairs.append(r.render(scene, outputs=("color",)).stats["light_tile_pairs"])
     renderers = [rawk.Renderer(args.width, args.height, settings=rawk.Settings(light_bounds=bounds))
                  for bounds in ("gs", "tiled", "compute") for _ in scenes]
     try:
+        pairs = [r.render(scene, outputs=("color",)).stats["light_tile_pairs"]
+                 for r, scene in zip(renderers[2:4], scenes)]
         ms = interleaved(renderers, scenes * 3, args.frames)
     finally:
         for r in renderers:

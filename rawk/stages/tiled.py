@@ -18,6 +18,7 @@ import moderngl
 import numpy as np
 
 from ..errors import ContextError
+from ..scene.values import FLOAT32_MAX
 
 # Per light, 4 vec4 of a uniform block (std140): (centre, colour r), the unit-sphere map's
 # columns with colour g, b and 0 in w. A uniform block, not a texture: per-pixel texel
@@ -25,7 +26,6 @@ from ..errors import ContextError
 # light is among them, a fifth vec4 holds each light's cone (CONE_VEC4S).
 VEC4S = 4
 CONE_VEC4S = 5
-F32_MAX = float(np.finfo(np.float32).max)
 
 
 def block_lights(ctx) -> int:
@@ -39,9 +39,14 @@ def cone_block_lights(per_block: int) -> int:
     return max(32, per_block * VEC4S // CONE_VEC4S // 32 * 32)
 
 
+def spots(data: np.ndarray) -> np.ndarray:
+    """Which of ``data``'s lights (pack_lights rows) are spots: a cos outer above NO_CONE's."""
+    return data[:, 16] > -1.0
+
+
 def has_cones(data: np.ndarray) -> bool:
-    """Whether any of ``data``'s lights (pack_lights rows) is a spot."""
-    return bool(len(data)) and bool((data[:, 16] > -1.0).any())
+    """Whether any of ``data``'s lights is a spot."""
+    return bool(spots(data).any())
 
 
 def light_boxes(data: np.ndarray, view_matrix: np.ndarray, proj: np.ndarray, near: float,
@@ -78,7 +83,7 @@ def light_boxes(data: np.ndarray, view_matrix: np.ndarray, proj: np.ndarray, nea
     hi = np.minimum(np.maximum(r0, r1) + pixel, 1.0)
     lo[full], hi[full] = -1.0, 1.0
     visible &= full | (lo < hi).all(axis=1)
-    spot = data[:, 16] > -1.0
+    spot = spots(data)
     if spot.any():
         clo, chi, hit = cone_boxes(centre[spot], axes[spot], data[spot, 16].astype(np.float64), proj, near)
         lo[spot] = np.maximum(lo[spot], np.maximum(clo - pixel, -1.0))
@@ -97,7 +102,6 @@ def cone_boxes(centre: np.ndarray, axes: np.ndarray, cos_outer: np.ndarray, proj
     along column 2): the NDC box of the hull of the apex, an octagon round the circle where
     the cone meets the sphere and that octagon at the sphere's reach, clipped to the near
     plane; and whether any of the hull is in front of it."""
-    m = len(centre)
     sin_outer = np.sqrt(np.maximum(1.0 - cos_outer * cos_outer, 0.0))
     spread = sin_outer / math.cos(math.pi / 8.0) * 1.0001          # circumscribed octagon
     phi = np.arange(8) * (math.pi / 4.0)
@@ -108,11 +112,10 @@ def cone_boxes(centre: np.ndarray, axes: np.ndarray, cos_outer: np.ndarray, proj
     apex = np.repeat(centre[:, None], 8, axis=1)
     ring = np.roll(np.arange(8), -1)
     corners = np.concatenate([centre[:, None], low, high], axis=1)
-    ends = [(apex, low), (low, low[:, ring]), (low, high), (high, high[:, ring])]
-    sa = np.concatenate([a[..., 2] + near for a, _ in ends], axis=1)    # < 0: in front
-    sb = np.concatenate([b[..., 2] + near for _, b in ends], axis=1)
-    a = np.concatenate([a for a, _ in ends], axis=1)
-    b = np.concatenate([b for _, b in ends], axis=1)
+    # The hull's edges: apex to the low ring, round each ring, and low to high.
+    a = np.concatenate([apex, low, low, high], axis=1)
+    b = np.concatenate([low, low[:, ring], high, high[:, ring]], axis=1)
+    sa, sb = a[..., 2] + near, b[..., 2] + near           # < 0: in front of the near plane
     cross = (sa < 0.0) != (sb < 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         t = np.where(cross, sa / (sa - sb), 0.0)
@@ -123,7 +126,7 @@ def cone_boxes(centre: np.ndarray, axes: np.ndarray, cos_outer: np.ndarray, proj
         ndc = clip[..., :2] / clip[..., 3:4]
     lo = np.where(keep[..., None], ndc, np.inf).min(axis=1)
     hi = np.where(keep[..., None], ndc, -np.inf).max(axis=1)
-    return lo.reshape(m, 2), hi.reshape(m, 2), keep.any(axis=1)
+    return lo, hi, keep.any(axis=1)
 
 
 def tile_masks(boxes: np.ndarray, visible: np.ndarray, size: tuple[int, int], tile: int) -> np.ndarray:
@@ -175,7 +178,7 @@ class TiledLights:
         n = len(data)
         packed = np.zeros((-(-n // per_block) * per_block, vec4s, 4), np.float32)
         # A view-space centre past fp32's range is clipped, not cast to inf with a warning.
-        packed[:n, 0, :3] = np.clip(centre, -F32_MAX, F32_MAX)
+        packed[:n, 0, :3] = np.clip(centre, -FLOAT32_MAX, FLOAT32_MAX)
         packed[:n, 1:4, :3] = to_unit.transpose(0, 2, 1)   # columns, as mat3() takes them
         packed[:n, 0:3, 3] = data[:, 12:15]                # colour * intensity
         if vec4s == CONE_VEC4S:
