@@ -13,10 +13,13 @@
 #include "lighting.glsl"
 #include "shadow.glsl"
 #include "ambient.glsl"
+#include "depth.glsl"
 #if SUN_SHADOWS
 #include "cascades.glsl"
 #endif
 
+uniform mat4 u_view_proj;     // forward.vert's world -> clip
+uniform vec3 u_eye;
 uniform vec3 u_albedo;
 uniform vec3 u_specular;
 uniform float u_power;
@@ -47,12 +50,16 @@ layout(location = 1) out float o_depth;   // pipeline=forward: linear view depth
 #endif
 
 void main() {
-    vec3 n = v_normal;
+    // The varyings at the pixel centre (depth.glsl's at_centre): v_position's screen point.
+    vec4 clip = u_view_proj * vec4(v_position + u_eye, 1.0);
+    vec2 o = gl_FragCoord.xy - (clip.xy / clip.w * 0.5 + 0.5) * u_viewport;
+    vec3 p = at_centre(v_position, o);
+    float depth = at_centre(v_depth, o);
+    vec3 n = at_centre(v_normal, o);
     float len = length(n);
     n = len > 1e-12 ? n / len : normalize(cross(dFdx(v_position), dFdy(v_position)));
     if (gl_FrontFacing == u_mirrored) n = -n;
     vec3 albedo = u_albedo * v_color * texture(s_albedo, v_uv).rgb;
-    vec3 p = v_position;
     vec3 lit = ambient_light(n) * albedo;
     for (int i = u_first; i < u_first + u_count; ++i) {
         ivec2 at = ivec2((i % PER_ROW) * LIGHT_TEXELS, i / PER_ROW);
@@ -75,7 +82,7 @@ void main() {
         if (!sun_terms(p, n, u_power, u_sun_dir[i], t)) continue;
         float vis = 1.0;
 #if SUN_SHADOWS
-        if (u_sun_shadow[i] >= 0) vis = cascade_visibility(p, n, v_depth, u_sun_shadow[i], u_sun_layer[i]);
+        if (u_sun_shadow[i] >= 0) vis = cascade_visibility(p, n, depth, u_sun_shadow[i], u_sun_layer[i]);
 #endif
         lit += vis * t.diffuse * u_sun_color[i] * (albedo + t.specular * u_specular);
     }
@@ -83,13 +90,13 @@ void main() {
     float a = u_opacity;
     // Weight (McGuire & Bavoil 2013, eq. 7 family): nearer and more opaque surfaces count
     // more; the clamp keeps the fp16 sums finite.
-    float w = a * clamp(0.03 / (1e-5 + pow(v_depth / 200.0, 4.0)), 1e-2, 3e3);
+    float w = a * clamp(0.03 / (1e-5 + pow(depth / 200.0, 4.0)), 1e-2, 3e3);
     o_color = vec4(lit * a * w, a);
     o_weight = vec4(a * w, 0.0, 0.0, a);
 #else
     o_color = vec4(lit, u_opacity);
 #endif
 #if OPAQUE
-    o_depth = v_depth;
+    o_depth = depth;
 #endif
 }

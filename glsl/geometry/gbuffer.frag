@@ -91,7 +91,7 @@ float roughness_power(float r) {
 #endif
 
 void main() {
-    vec3 n = v_normal;
+    vec3 n = at_centre(v_normal, centre_offset(v_position));
     float len = length(n);
     // Opposite vertex normals can interpolate to zero: fall back to the face normal.
     n = len > 1e-12 ? n / len : normalize(cross(dFdx(v_position), dFdy(v_position)));

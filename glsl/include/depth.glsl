@@ -11,6 +11,18 @@
 
 uniform vec2 u_viewport;      // pixels
 
+// The same sub-pixel offset moves every varying: with o the pixel centre's offset in pixels
+// from the point they were evaluated at, a varying's value at the centre, to first order
+// (call in uniform control flow, before any discard: it takes screen derivatives).
+vec3 at_centre(vec3 v, vec2 o) { return v + o.x * dFdx(v) + o.y * dFdy(v); }
+float at_centre(float v, vec2 o) { return v + o.x * dFdx(v) + o.y * dFdy(v); }
+
+// That offset o: p, the interpolated view position, projected back to the screen.
+vec2 centre_offset(vec3 p) {
+    vec2 ndc = (p.xy / view_scale(-p.z) - u_unproject.zw) / u_unproject.xy;
+    return gl_FragCoord.xy - (ndc * 0.5 + 0.5) * u_viewport;
+}
+
 float surface_depth(vec3 p) {
     float interpolated = -p.z;
     vec3 face = cross(dFdx(p), dFdy(p));
@@ -21,8 +33,9 @@ float surface_depth(vec3 p) {
     float along = dot(face, dir);
     float depth = dot(face, p - origin) / along;
     // A ray grazing the plane (cos < 1e-4), derivatives of nothing, or a plane met far from
-    // the interpolated point (the quad straddles a crease): the interpolated depth stands.
+    // the interpolated point (farther than NVIDIA's 3e-3 near the horizon): the interpolated
+    // depth stands.
     bool usable = abs(along) > 1e-4 * length(face) * length(dir)
-               && abs(depth - interpolated) <= 1e-3 * interpolated;
+               && abs(depth - interpolated) <= 2e-2 * interpolated;
     return usable ? depth : interpolated;
 }
