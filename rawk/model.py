@@ -15,6 +15,11 @@ import math
 # direction of that tiny offset means nothing.
 HEAD_ON = 1e-5
 
+# The largest finite fp16 value: what an rgba16f light buffer's sums stop at. NVIDIA's additive
+# blending runs past it to inf (llvmpipe stores it); the passes reading the light buffer read
+# inf as this (glsl/include/specular.glsl light_texel), so inf / inf never makes a NaN.
+HALF_MAX = 65504.0
+
 # Rec. 709 luminance weights of linear RGB (docs/scene-format.md, "Shading model").
 LUMINANCE = (0.2126, 0.7152, 0.0722)
 
@@ -84,6 +89,7 @@ def glsl_vec3(v: tuple[float, float, float]) -> str:
 
 GLSL = {
     "HEAD_ON": f"{HEAD_ON:.9e}",
+    "HALF_MAX": glsl_float(HALF_MAX),
     "LUM_WEIGHTS": glsl_vec3(LUMINANCE),
     **{f"TONEMAP_{name.upper()}": str(code) for name, code in TONEMAPS.items()},
     **{f"ACES_{k}": glsl_float(v) for k, v in zip("ABCDE", ACES)},

@@ -14,9 +14,16 @@ uniform sampler2D s_light_specular;
 #endif
 
 // light: the light buffer texel at `texel`.
+// A light buffer texel, with a sum that ran past its format to inf read as HALF_MAX
+// (rawk/model.py): finite for every product and ratio that follows.
+vec4 light_texel(sampler2D s, ivec2 texel) {
+    vec4 v = texelFetch(s, texel, 0);
+    return mix(v, vec4(HALF_MAX), isinf(v));
+}
+
 vec3 light_specular(vec4 light, ivec2 texel) {
 #if SPECULAR_RGB
-    return texelFetch(s_light_specular, texel, 0).rgb;
+    return light_texel(s_light_specular, texel).rgb;
 #else
     return light.rgb / (lum(light.rgb) + CHROMA_EPS) * light.a;
 #endif

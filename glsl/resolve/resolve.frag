@@ -55,7 +55,7 @@ void main() {
 #endif
 #if HAS_LIGHT
     vec3 s = gbuffer_specular(texel);
-    vec4 light = texelFetch(s_light, texel, 0);
+    vec4 light = light_texel(s_light, texel);
     radiance += light.rgb * albedo + light_specular(light, texel) * s;
 #endif
     o_color = vec4(radiance, 1.0);

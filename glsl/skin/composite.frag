@@ -18,7 +18,7 @@ void main() {
     if (gbuffer_material(texel) != float(KIND_ID)) discard;
 #endif
     vec3 albedo = gbuffer_albedo(texel);
-    vec4 light = texelFetch(s_light, texel, 0);
+    vec4 light = light_texel(s_light, texel);
     vec3 spec = light_specular(light, texel) * gbuffer_specular(texel);
     vec3 ambient = ambient_light(gbuffer_normal(texel)) * albedo;
     o_color = vec4(texelFetch(s_blur, texel, 0).rgb + ambient + spec, 1.0);

@@ -7,6 +7,7 @@
 // share of the kind's pixels in it.
 // ---------------------------------------------------------------------------------------
 #include "gbuffer.glsl"
+#include "specular.glsl"
 
 uniform sampler2D s_light;
 
@@ -17,5 +18,5 @@ void main() {
 #if MASK_DISCARD
     if (gbuffer_material(texel) != float(KIND_ID)) discard;
 #endif
-    o_irradiance = vec4(texelFetch(s_light, texel, 0).rgb * gbuffer_albedo(texel), 1.0);
+    o_irradiance = vec4(light_texel(s_light, texel).rgb * gbuffer_albedo(texel), 1.0);
 }

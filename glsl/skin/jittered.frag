@@ -48,7 +48,7 @@ void main() {
     }
     // The centre tap always counts (the kind's own pixel, on its own plane) and weighs > 0
     // in every channel.
-    vec4 light = texelFetch(s_light, texel, 0);
+    vec4 light = light_texel(s_light, texel);
     vec3 spec = light_specular(light, texel) * gbuffer_specular(texel);
     vec3 ambient = ambient_light(gbuffer_normal(texel)) * gbuffer_albedo(texel);
     o_color = vec4(sum / weight + ambient + spec, 1.0);
