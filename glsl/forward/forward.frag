@@ -18,8 +18,7 @@
 #include "cascades.glsl"
 #endif
 
-uniform mat4 u_view_proj;     // forward.vert's world -> clip
-uniform vec3 u_eye;
+uniform mat3 u_view_rot;      // world -> view rotation (v_position is relative to the eye)
 uniform vec3 u_albedo;
 uniform vec3 u_specular;
 uniform float u_power;
@@ -39,7 +38,6 @@ in vec3 v_position;
 in vec3 v_normal;
 in vec2 v_uv;
 in vec3 v_color;
-in float v_depth;
 
 layout(location = 0) out vec4 o_color;
 #if WBOIT
@@ -50,12 +48,10 @@ layout(location = 1) out float o_depth;   // pipeline=forward: linear view depth
 #endif
 
 void main() {
-    // The varyings at the pixel centre (depth.glsl's at_centre): v_position's screen point.
-    vec4 clip = u_view_proj * vec4(v_position + u_eye, 1.0);
-    vec2 o = gl_FragCoord.xy - (clip.xy / clip.w * 0.5 + 0.5) * u_viewport;
-    vec3 p = at_centre(v_position, o);
-    float depth = at_centre(v_depth, o);
-    vec3 n = at_centre(v_normal, o);
+    // The depth and varyings at the pixel centre, as gbuffer.frag has them (depth.glsl).
+    float depth = surface_depth(u_view_rot * v_position);
+    vec3 p = transpose(u_view_rot) * pixel_point(depth);
+    vec3 n = at_centre(v_normal, plane_steps(v_position, p));
     float len = length(n);
     n = len > 1e-12 ? n / len : normalize(cross(dFdx(v_position), dFdy(v_position)));
     if (gl_FrontFacing == u_mirrored) n = -n;

@@ -3,7 +3,6 @@ uniform mat4 u_model;
 uniform mat3 u_normal_matrix;   // inverse transpose of u_model's 3x3
 uniform mat4 u_view_proj;
 uniform vec3 u_eye;
-uniform vec4 u_view_z;          // row z of the view matrix: view depth = -dot(u_view_z, world)
 
 in vec3 in_position;
 in vec3 in_normal;
@@ -14,7 +13,6 @@ out vec3 v_position;   // world position minus the eye: the shading model's V is
 out vec3 v_normal;
 out vec2 v_uv;
 out vec3 v_color;
-out float v_depth;
 
 void main() {
     vec4 world = u_model * vec4(in_position, 1.0);
@@ -23,5 +21,4 @@ void main() {
     v_uv = in_texcoord_0;
     v_color = in_color;
     gl_Position = u_view_proj * world;
-    v_depth = -dot(u_view_z, world);   // not gl_Position.w, which is 1 for an orthographic camera
 }

@@ -91,7 +91,10 @@ float roughness_power(float r) {
 #endif
 
 void main() {
-    vec3 n = at_centre(v_normal, centre_offset(v_position));
+    // The pixel centre's ray against the triangle's plane, not an interpolated value, and
+    // the normal there.
+    float depth = surface_depth(v_position);
+    vec3 n = at_centre(v_normal, plane_steps(v_position, pixel_point(depth)));
     float len = length(n);
     // Opposite vertex normals can interpolate to zero: fall back to the face normal.
     n = len > 1e-12 ? n / len : normalize(cross(dFdx(v_position), dFdy(v_position)));
@@ -155,6 +158,5 @@ void main() {
 #if IDS
     o_instance = v_instance;
 #endif
-    // The pixel centre's ray against the triangle's plane, not an interpolated value.
-    o_depth = surface_depth(v_position);
+    o_depth = depth;
 }

@@ -11,16 +11,24 @@
 
 uniform vec2 u_viewport;      // pixels
 
-// The same sub-pixel offset moves every varying: with o the pixel centre's offset in pixels
-// from the point they were evaluated at, a varying's value at the centre, to first order
-// (call in uniform control flow, before any discard: it takes screen derivatives).
-vec3 at_centre(vec3 v, vec2 o) { return v + o.x * dFdx(v) + o.y * dFdy(v); }
-float at_centre(float v, vec2 o) { return v + o.x * dFdx(v) + o.y * dFdy(v); }
+// The varyings at the pixel centre. Each varying is an affine function of the position on
+// the triangle's plane, so with p the interpolated position and q the pixel ray's hit (the
+// same space), q - p = a dFdx(p) + b dFdy(p) gives v(q) = v(p) + a dFdx(v) + b dFdy(v),
+// exactly: screen differences of affine functions, however far off the rasteriser's point
+// was. plane_steps() is (a, b), by least squares (0 for a degenerate quad); call both in
+// uniform control flow, before any discard: they take screen derivatives.
+vec2 plane_steps(vec3 p, vec3 q) {
+    vec3 dx = dFdx(p), dy = dFdy(p), d = q - p;
+    float xx = dot(dx, dx), xy = dot(dx, dy), yy = dot(dy, dy);
+    float det = xx * yy - xy * xy;
+    if (!(det > 1e-6 * xx * yy)) return vec2(0.0);
+    return vec2(yy * dot(dx, d) - xy * dot(dy, d), xx * dot(dy, d) - xy * dot(dx, d)) / det;
+}
+vec3 at_centre(vec3 v, vec2 ab) { return v + ab.x * dFdx(v) + ab.y * dFdy(v); }
 
-// That offset o: p, the interpolated view position, projected back to the screen.
-vec2 centre_offset(vec3 p) {
-    vec2 ndc = (p.xy / view_scale(-p.z) - u_unproject.zw) / u_unproject.xy;
-    return gl_FragCoord.xy - (ndc * 0.5 + 0.5) * u_viewport;
+// The pixel ray's point at view depth `depth` (view space).
+vec3 pixel_point(float depth) {
+    return view_position(gl_FragCoord.xy / u_viewport * 2.0 - 1.0, depth);
 }
 
 float surface_depth(vec3 p) {

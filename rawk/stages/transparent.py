@@ -128,8 +128,8 @@ class TransparentStage(Stage):
                 s_shadow=shadows.texture if shadows is not None else self._no_shadow)
         eye = np.asarray(view.camera.position, np.float64)
         io.uniforms(prog, u_view_proj=view.proj @ view.view, u_eye=tuple(map(float, eye)),
-                    u_viewport=(float(view.width), float(view.height)),
-                    u_view_z=tuple(map(float, view.view[2])), **view.view_uniforms(world=True),
+                    u_view_rot=view.view[:3, :3], u_viewport=(float(view.width), float(view.height)),
+                    **view.view_uniforms(world=True),
                     **ambient_uniforms(io.scene, np.eye(3)),   # shaded in world space
                     u_shadow_res=float(shadows.resolution if shadows else 1), u_esm_k=s.shadow.esm_k,
                     u_bias=s.shadow.bias)
