@@ -23,11 +23,15 @@ float cascade_esm(float k, float z, float d) {
 // p, n: the receiver and its unit normal in the shading space; shadow: the light's index
 // among this pass's shadowed suns; first_layer: its first cascade's layer.
 float cascade_visibility(vec3 p, vec3 n, float depth, int shadow, int first_layer) {
-    int c = 0;
-    while (c < u_sun_cascades && !(depth < u_sun_ends[c])) ++c;
+    // The cascade: how many ends lie at or before depth (the ends rise; those past the last
+    // cascade repeat its end), by vector compares: a loop reading u_sun_ends[c] left every
+    // pixel past the first cascade unshadowed on NVIDIA (docs/NUMERICS.md).
+    vec4 past = vec4(greaterThanEqual(vec4(depth), u_sun_ends));
+    int c = int(dot(past, vec4(1.0)));
     if (c >= u_sun_cascades) return 1.0;
     int m = shadow * MAX_CASCADES + c;
-    vec4 q = u_cascade[m] * vec4(p + n * (u_sun_bias * u_sun_texel[c]), 1.0);
+    float texel = dot(u_sun_texel, vec4(equal(ivec4(c), ivec4(0, 1, 2, 3))));
+    vec4 q = u_cascade[m] * vec4(p + n * (u_sun_bias * texel), 1.0);
     float k = u_sun_k[m];
     vec2 st = (q.xy * 0.5 + 0.5) * u_sun_res - 0.5;      // texel centres on integers
     float z = clamp(q.z * 0.5 + 0.5, 0.0, 1.0);
