@@ -1,4 +1,6 @@
 // Light pass, per light: world-space ellipsoid to view space. One vertex per light.
+#include "light_volume.glsl"
+
 uniform mat4 u_view;
 
 in vec3 in_center;
@@ -21,7 +23,7 @@ out vec2 v_cone;
 void main() {
     v_center = (u_view * vec4(in_center, 1.0)).xyz;
     v_axes = mat3(u_view) * mat3(in_axis_x, in_axis_y, in_axis_z);
-    v_to_unit = inverse(v_axes);
+    v_to_unit = unit_map(v_axes);
     v_color = in_color;
     v_cone = in_cone;
 #if SHADOWS

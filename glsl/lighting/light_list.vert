@@ -7,6 +7,8 @@
 //   (semi-axis 0, shadow extent), (semi-axis 1, cos inner), (semi-axis 2, cos outer)
 // with shadow layer -1 for a light without a cube map and the cone NO_CONE but for spots.
 // ---------------------------------------------------------------------------------------
+#include "light_volume.glsl"
+
 uniform mat4 u_view;
 
 in vec3 in_center;
@@ -30,7 +32,12 @@ out vec4 t_light6;
 void main() {
     vec3 center = (u_view * vec4(in_center, 1.0)).xyz;
     mat3 axes = mat3(u_view) * mat3(in_axis_x, in_axis_y, in_axis_z);
-    mat3 to_unit = inverse(axes);
+    mat3 to_unit = unit_map(axes);
+    if (!representable(center)) {   // behind the eye, no extent: culled by every tile
+        center = vec3(0.0, 0.0, 1e30);
+        axes = mat3(0.0);
+        to_unit = mat3(1.0);
+    }
 #if SHADOWS
     vec2 shadow = in_shadow;
 #else
