@@ -98,6 +98,12 @@ def lit_scene():
 # Found by a longer search: a view-space centre past fp32's range warned when the tiled pass packed it.
 @example({"rawk_scene": 1, "camera": {"position": [0, 2, 6], "target": [0, 1, 0]},
           "lights": [{"type": "point", "position": [-1.0, 3e38, 3e38], "radius": 1e4}]})
+# Found on NVIDIA: such a centre made the box path's light volume NaN, and a radius past
+# ~7e12 m the unit-sphere map's inverse.
+@example({"rawk_scene": 1, "camera": {"position": [0, 2, 6], "target": [0, 1, 0]},
+          "meshes": [{"primitive": "plane", "size": [4, 4]}],
+          "lights": [{"type": "point", "position": [0.0, -3e38, -3e38], "radius": 1e-6},
+                     {"type": "point", "position": [0.0, 0.0, 0.0], "radius": 1e30}]})
 def test_a_scene_that_loads_renders_finite_and_warns_nothing_on_every_light_path(gl_ctx, data):
     try:
         scene = rawk.Scene.from_dict(data, source="fuzz.json")

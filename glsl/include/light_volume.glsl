@@ -12,8 +12,13 @@ mat3 unit_map(mat3 axes) {
     return inverse(axes * (1.0 / s)) * (1.0 / s);
 }
 
-// A centre past fp32's range in view space (inf, or NaN from inf - inf): such a light
-// reaches no pixel (scene values stop at fp32's range, so its volume is ~1e38 m away).
-bool representable(vec3 center) {
-    return !any(isinf(center)) && !any(isnan(center));
+// A light whose view-space centre is past fp32's range (inf, or NaN from inf - inf) reaches
+// no pixel (scene values stop at fp32's range, so it is ~1e38 m away): it becomes a point
+// behind the eye, which every pass culls and no pixel's attenuation reaches. Left as it
+// was, its NaN reached the light buffer on NVIDIA.
+void cull_unrepresentable(inout vec3 center, inout mat3 axes, inout mat3 to_unit) {
+    if (!any(isinf(center)) && !any(isnan(center))) return;
+    center = vec3(0.0, 0.0, 1e30);
+    axes = mat3(0.0);
+    to_unit = mat3(1.0);
 }

@@ -24,6 +24,7 @@ void main() {
     v_center = (u_view * vec4(in_center, 1.0)).xyz;
     v_axes = mat3(u_view) * mat3(in_axis_x, in_axis_y, in_axis_z);
     v_to_unit = unit_map(v_axes);
+    cull_unrepresentable(v_center, v_axes, v_to_unit);
     v_color = in_color;
     v_cone = in_cone;
 #if SHADOWS

@@ -33,11 +33,7 @@ void main() {
     vec3 center = (u_view * vec4(in_center, 1.0)).xyz;
     mat3 axes = mat3(u_view) * mat3(in_axis_x, in_axis_y, in_axis_z);
     mat3 to_unit = unit_map(axes);
-    if (!representable(center)) {   // behind the eye, no extent: culled by every tile
-        center = vec3(0.0, 0.0, 1e30);
-        axes = mat3(0.0);
-        to_unit = mat3(1.0);
-    }
+    cull_unrepresentable(center, axes, to_unit);
 #if SHADOWS
     vec2 shadow = in_shadow;
 #else
