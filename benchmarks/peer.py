@@ -7,7 +7,7 @@ Usage (pyrender and rawk in one venv; rawk-only when pyrender cannot be imported
                               [--frames 10] [--warmup 3] [--warmup-s 1] [--shadows] [--seed 0]
                               [--throughput-sizes 256x256 640x480] [--throughput-frames 30]
                               [--no-throughput] [--no-pyrender] [--shadow-resolution 512]
-                              [--set rawk.key=value ...] [--rawk-outputs color,hdr,depth]
+                              [--set key=value ...] [--rawk-outputs color,hdr,depth]
                               [--forward] [--plot PNG] [--save-images DIR] [--gpu N]
     python benchmarks/peer.py --plot-from OUTPUT --plot PNG   # the plot of an earlier run
 
