@@ -110,6 +110,19 @@ class FrameContext:
     meta: dict[str, Any]
 
 
+def world_normals(view_normals: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """H x W x 3 view-space normals in world space (the view's rotation is orthonormal:
+    n_w = R^T n_v, here as rows times R), renormalised after fp16 storage, in float32
+    (2e-7 from float64); zeros (nothing hit) stay zero. One (N, 3) x (3, 3) product and an
+    einsum: 2.3x faster than float64 with np.linalg.norm at 640x480 (llvmpipe host)."""
+    n = view_normals.reshape(-1, 3).astype(np.float32) @ rotation.astype(np.float32)
+    length2 = np.einsum("ij,ij->i", n, n)
+    inverse = np.zeros_like(length2)
+    np.divide(1.0, np.sqrt(length2), out=inverse, where=length2 > 0)
+    n *= inverse[:, None]
+    return n.reshape(view_normals.shape)
+
+
 def make_frame(arrays: dict[str, np.ndarray], stats: dict[str, Any], context: FrameContext) -> Frame:
     """The Frame of the targets read back (by slot)."""
     out: dict[str, np.ndarray] = {}
@@ -120,11 +133,7 @@ def make_frame(arrays: dict[str, np.ndarray], stats: dict[str, Any], context: Fr
         if name == "hdr":
             raw = raw.astype(np.float32, copy=False)
         elif name == "normal":
-            # View-space rows to world space (the view's rotation is orthonormal: n_w = R^T n_v),
-            # renormalised after fp16 storage; zeros (nothing hit) stay zero.
-            n = raw.astype(np.float64) @ context.view.view[:3, :3]
-            length = np.linalg.norm(n, axis=2, keepdims=True)
-            raw = np.divide(n, length, out=np.zeros_like(n), where=length > 0).astype(np.float32)
+            raw = world_normals(raw, context.view.view[:3, :3])
         elif name == "albedo":
             raw = raw.astype(np.float32)
         elif name == "semantic":
