@@ -281,3 +281,26 @@ def test_large_ids_are_exact(gl_ctx):
         frame = r.render(scene, outputs=("instance",))
     assert set(np.unique(frame.instance)) == {-1, *big}
     assert (frame.instance[:, : W // 2] != big[1]).all() and (frame.instance[:, W // 2:] != big[0]).all()
+
+
+@pytest.mark.parametrize("offset", [0, rawk.frame.LOOKUP_IDS], ids=["table", "sorted search"])
+def test_semantic_is_each_instances_label_and_an_unknown_id_is_an_error(offset):
+    """Both ways of mapping instance ids to label ids (a table for ids under LOOKUP_IDS, a
+    sorted search above) give each pixel its mesh's label, -1 where nothing was hit."""
+    from rawk.errors import ContextError
+    from rawk.frame import semantic_from_instance
+    ids = [offset + 7, offset + 2, offset + 40]
+    table = {"instances": [{"id": i, "label": l} for i, l in zip(ids, ["tree", "", "tree"])],
+             "labels": {"": 0, "tree": 1}}
+    rng = np.random.default_rng(3)
+    pick = rng.integers(-1, 3, size=(12, 16))
+    instance = np.where(pick < 0, -1, np.array(ids)[np.maximum(pick, 0)]).astype(np.int32)
+    expected = np.where(pick < 0, -1, np.array([1, 0, 1])[np.maximum(pick, 0)])
+    out = semantic_from_instance(instance, table)
+    assert out.dtype == np.int32 and (pick < 0).any() and (pick == 2).any()
+    np.testing.assert_array_equal(out, expected)
+    for bad in (offset + 3, offset + 41, -2):
+        broken = instance.copy()
+        broken[5, 5] = bad
+        with pytest.raises(ContextError, match="no mesh has"):
+            semantic_from_instance(broken, table)
