@@ -66,8 +66,8 @@ def semantic_from_instance(instance: np.ndarray, table: dict[str, Any]) -> np.nd
     if instance.size and (instance.min() < -1 or instance.max() > top):
         raise unknown
     if top < LOOKUP_IDS:
-        # A table indexed by id + 1 (-1: nothing hit, -2: no such mesh): one gather, ~30x
-        # faster than a sorted search per pixel at 640x480.
+        # A table indexed by id + 1 (-1: nothing hit, -2: no such mesh): one gather instead
+        # of a sorted search per pixel (BENCHMARKS.md, "Dataset outputs").
         lut = np.full(top + 2, -2, np.int32)
         lut[0] = -1
         lut[ids + 1] = labels

@@ -114,7 +114,7 @@ def world_normals(view_normals: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """H x W x 3 view-space normals in world space (the view's rotation is orthonormal:
     n_w = R^T n_v, here as rows times R), renormalised after fp16 storage, in float32
     (2e-7 from float64); zeros (nothing hit) stay zero. One (N, 3) x (3, 3) product and an
-    einsum: 2.3x faster than float64 with np.linalg.norm at 640x480 (llvmpipe host)."""
+    einsum: this is a dataset's per-frame CPU cost (BENCHMARKS.md, "Dataset outputs")."""
     n = view_normals.reshape(-1, 3).astype(np.float32) @ rotation.astype(np.float32)
     length2 = np.einsum("ij,ij->i", n, n)
     inverse = np.zeros_like(length2)

@@ -13,7 +13,6 @@ const float CHROMA_EPS = 1e-4;
 uniform sampler2D s_light_specular;
 #endif
 
-// light: the light buffer texel at `texel`.
 // A light buffer texel, with a sum that ran past its format to inf read as HALF_MAX
 // (rawk/model.py): finite for every product and ratio that follows.
 vec4 light_texel(sampler2D s, ivec2 texel) {
@@ -21,6 +20,7 @@ vec4 light_texel(sampler2D s, ivec2 texel) {
     return mix(v, vec4(HALF_MAX), isinf(v));
 }
 
+// light: the light buffer texel at `texel` (light_texel).
 vec3 light_specular(vec4 light, ivec2 texel) {
 #if SPECULAR_RGB
     return light_texel(s_light_specular, texel).rgb;
