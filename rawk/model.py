@@ -17,7 +17,7 @@ HEAD_ON = 1e-5
 
 # The largest finite fp16 value: what an rgba16f light buffer's sums stop at. NVIDIA's additive
 # blending runs past it to inf (llvmpipe stores it); the passes reading the light buffer read
-# inf as this (glsl/include/specular.glsl light_texel), so inf / inf never makes a NaN.
+# inf as this (glsl/include/light_buffer.glsl light_texel), so inf / inf never makes a NaN.
 HALF_MAX = 65504.0
 
 # Rec. 709 luminance weights of linear RGB (docs/scene-format.md, "Shading model").

@@ -34,10 +34,9 @@ vec3 pixel_point(float depth) {
 float surface_depth(vec3 p) {
     float interpolated = -p.z;
     vec3 face = cross(dFdx(p), dFdy(p));
-    vec2 k = (gl_FragCoord.xy / u_viewport * 2.0 - 1.0) * u_unproject.xy + u_unproject.zw;
-    bool parallel = u_orthographic > 0.5;
-    vec3 origin = parallel ? vec3(k, 0.0) : vec3(0.0);
-    vec3 dir = parallel ? vec3(0.0, 0.0, -1.0) : vec3(k, -1.0);   // dir.z = -1: t is the depth
+    // The pixel's ray: its points at depth 0 and 1 (dir.z = -1, so t is the depth).
+    vec3 origin = pixel_point(0.0);
+    vec3 dir = pixel_point(1.0) - origin;
     float along = dot(face, dir);
     float depth = dot(face, p - origin) / along;
     // A ray grazing the plane (cos < 1e-4), derivatives of nothing, or a plane met far from

@@ -7,7 +7,7 @@
 // share of the kind's pixels in it.
 // ---------------------------------------------------------------------------------------
 #include "gbuffer.glsl"
-#include "specular.glsl"
+#include "light_buffer.glsl"
 
 uniform sampler2D s_light;
 
