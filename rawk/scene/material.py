@@ -17,6 +17,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from rawk.materials import SCREEN_SPACE_KINDS
+from rawk.model import HALF_MAX
 from rawk.scene.values import (Field, Invalid, Vec3, boolean, capped, choice, finite,
                                non_negative, number, radiance, reflectance, show_value,
                                string, suggest, texture, vector)
@@ -177,7 +178,7 @@ class Material(Versioned):
                         "linear RGB"),
         "specular": Field(_specular, "Specular reflectance: one number (grey) or a colour.",
                           "linear RGB"),
-        "specular_power": Field(capped(non_negative, 1e6, "the shader clamps to 65504"), "Exponent of the Blinn-Phong highlight: "
+        "specular_power": Field(capped(non_negative, 1e6, f"the shader clamps to {HALF_MAX:g}"), "Exponent of the Blinn-Phong highlight: "
                                 "larger is smaller and sharper."),
         "kind": Field(choice("opaque", *SCREEN_SPACE_KINDS, "transparent"),
                       "`opaque`; a screen-space kind (`skin`, `marble`): opaque, with its "
