@@ -309,6 +309,8 @@ def _info(args) -> int:
               f"light_bounds=compute runs {light_path(r.ctx, r.settings.replace({'light_bounds': 'compute'}))}")
         auto = light_path(r.ctx, r.settings.replace({"light_bounds": "auto"}))
         print(f"light_bounds auto: {'not measured yet' if auto == 'auto' else auto}")
+        screen = "compute" if compute_available(r.ctx) else "fragment"
+        print(f"full-screen passes: {r.settings.screen_path} (screen_path); screen_path=compute runs {screen}")
     return 0
 
 

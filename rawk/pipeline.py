@@ -128,6 +128,10 @@ class Pipeline:
             self.textures[slot] = tex
             self._specs[slot] = (target, (w, h))
 
+    def slot_format(self, slot: str) -> str:
+        """The format of an allocated target slot (a key of stages.base.FORMATS)."""
+        return self._specs[slot][0].format
+
     def _add_stencil(self, tex: moderngl.Texture) -> None:
         self.gl.make_depth_stencil(tex.glo, tex.width, tex.height)
         self._stencil.add(tex.glo)

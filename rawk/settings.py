@@ -121,6 +121,13 @@ class LightingSettings(_Group):
         presets="gs", choices=("gs", "fullscreen", "tiled", "compute", "auto"))
     light_tile: int = option("Tile size in pixels of `light_bounds=tiled`.", presets=16,
                              lo=4, hi=256, type=int)
+    screen_path: str = option(
+        "How the full-screen passes after lighting run (resolve, display, the screen-space "
+        "materials, bloom, AA): `fragment` as a triangle over the viewport; `compute` the "
+        "same shader code as a GL 4.3 compute shader, one invocation a pixel (the screen-"
+        "space materials select their pixels by material id instead of the stencil), and "
+        "`fragment` where the context has no GL 4.3.",
+        presets="fragment", choices=("fragment", "compute"))
     transparency: str = option(
         "Blended (`kind: transparent`) objects, lit forward by the exact model: `sorted` draws "
         "them back to front by distance to the camera; `wboit` is weighted blended "

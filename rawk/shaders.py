@@ -14,6 +14,9 @@ afresh each time a program is built from it; its ``#include "include/x.glsl"`` s
 to rawk's includes, and driver messages name it by its path. :func:`source` gives a file's
 text with its includes inlined, for a program rawk does not build (your own moderngl
 program sampling rawk's shadow maps through ``include/shadow_lookup.glsl``).
+
+A full-screen fragment pass also runs as a compute shader (setting ``screen_path``) from
+the same file, by :func:`assemble_screen`: one source per pass, whichever way it runs.
 """
 from __future__ import annotations
 
@@ -138,6 +141,52 @@ def assemble(name: str, defines: Mapping[str, object]) -> tuple[str, list[str]]:
     return "\n".join(out) + "\n", files
 
 
+# What assemble_screen rewrites: a fragment output's declaration, main, and discard.
+_OUTPUT = re.compile(r"^[ \t]*(?:layout\s*\(\s*location\s*=\s*\d+\s*\)\s*)?out\s+vec4\s+(\w+)\s*;", re.M)
+_MAIN = re.compile(r"\bvoid\s+main\s*\(\s*\)")
+_DISCARD = re.compile(r"\bdiscard\s*;")
+# Work-group side of a screen pass as compute: 256 invocations, the compute light pass's tile.
+SCREEN_GROUP = 16
+
+
+def assemble_screen(fragment: "str | os.PathLike", defines: Mapping[str, object],
+                    outputs: tuple[tuple[str, str, bool], ...]) -> tuple[str, list[str]]:
+    """A full-screen fragment pass (``fullscreen.vert`` + ``fragment``) as a GL 4.3 compute
+    shader, one invocation a pixel: ``outputs`` are (output variable, image format, add) in
+    location order. The fragment's outputs become globals stored to image units 0, 1, ...
+    (added to what the image holds where ``add``: the draw's ONE/ONE blending),
+    ``gl_FragCoord`` the pixel's centre, ``discard`` leaving the pixel unwritten (as in
+    ``main`` only, where a fragment shader may discard), and ``SCREEN_COMPUTE`` is 1."""
+    fragment = _name(fragment)
+    text, files = assemble(fragment, {**defines, "SCREEN_COMPUTE": True})
+    body = text.split("\n", 1)[1]
+    declared = set(_OUTPUT.findall(body))
+    missing = [var for var, _, _ in outputs if var not in declared]
+    if missing:
+        raise ContextError(f"{fragment} declares no fragment output {', '.join(missing)} "
+                           f"(it declares {', '.join(sorted(declared)) or 'none'})")
+    body = _OUTPUT.sub(lambda m: f"vec4 {m.group(1)};", body)
+    body = _DISCARD.sub("{ c_kept = false; return; }", body.replace("gl_FragCoord", "c_frag_coord"))
+    body, mains = _MAIN.subn("void c_fragment_main()", body)
+    if mains != 1:
+        raise ContextError(f"{fragment}: a screen pass needs one 'void main()', found {mains}")
+    head = ["#version 430 core",
+            f"layout(local_size_x = {SCREEN_GROUP}, local_size_y = {SCREEN_GROUP}) in;",
+            "uniform ivec2 u_screen_size;", "vec4 c_frag_coord;", "bool c_kept = true;"]
+    stores = []
+    for unit, (var, fmt, add) in enumerate(outputs):
+        head.append(f"layout({fmt}, binding = {unit}) {'' if add else 'writeonly '}uniform image2D c_out{unit};")
+        value = f"imageLoad(c_out{unit}, texel) + {var}" if add else var
+        stores.append(f"    imageStore(c_out{unit}, texel, {value});")
+    tail = ["void main() {",
+            "    ivec2 texel = ivec2(gl_GlobalInvocationID.xy);",
+            "    if (texel.x >= u_screen_size.x || texel.y >= u_screen_size.y) return;",
+            "    c_frag_coord = vec4(vec2(texel) + 0.5, 0.5, 1.0);   // a fragment's window z: 0.5",
+            "    c_fragment_main();",
+            "    if (!c_kept) return;", *stores, "}"]
+    return "\n".join(head) + "\n" + body + "\n".join(tail) + "\n", files
+
+
 def _explain(log: str, files_by_stage: dict[str, list[str]]) -> str:
     """Rewrite the driver's ``N:LINE`` prefixes as ``glsl/file:LINE``."""
     lines = []
@@ -195,6 +244,24 @@ class ProgramCache:
                 prog = self.ctx.compute_shader(source)
             except moderngl.Error as e:
                 raise ContextError(f"GLSL compute shader ({name}) failed to build:\n"
+                                   f"{_explain(str(e), {'compute_shader': files})}") from None
+            self._cache[key] = prog
+        return prog
+
+    def screen(self, fragment: str, defines: Mapping[str, object] | None,
+               outputs: tuple[tuple[str, str, bool], ...]) -> moderngl.ComputeShader:
+        """The full-screen pass ``fragment`` as a compute shader (:func:`assemble_screen`),
+        built once per set of defines and outputs."""
+        fragment = _name(fragment)
+        defines = dict(defines or {})
+        key = ("screen", fragment, tuple(sorted((k, _define_value(v)) for k, v in defines.items())), outputs)
+        prog = self._cache.get(key)
+        if prog is None:
+            source, files = assemble_screen(fragment, defines, outputs)
+            try:
+                prog = self.ctx.compute_shader(source)
+            except moderngl.Error as e:
+                raise ContextError(f"GLSL screen pass ({fragment}) failed to build as a compute shader:\n"
                                    f"{_explain(str(e), {'compute_shader': files})}") from None
             self._cache[key] = prog
         return prog

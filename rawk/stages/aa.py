@@ -28,15 +28,14 @@ class AntiAliasStage(Stage):
 
     def execute(self, io) -> None:
         if io.settings.aa == "fxaa":
-            self._pass(io, "post/fxaa.frag", "color", s_color="color")
+            self._pass(io, "post/fxaa.frag", {"o_color": "color"}, s_color="color")
             return
-        self._pass(io, "post/mlaa_edges.frag", "aa.edges", s_color="color")
-        self._pass(io, "post/mlaa_weights.frag", "aa.weights", s_edges="aa.edges")
-        self._pass(io, "post/mlaa_blend.frag", "color", s_color="color", s_weights="aa.weights")
+        self._pass(io, "post/mlaa_edges.frag", {"o_edges": "aa.edges"}, s_color="color")
+        self._pass(io, "post/mlaa_weights.frag", {"o_weights": "aa.weights"}, s_edges="aa.edges")
+        self._pass(io, "post/mlaa_blend.frag", {"o_color": "color"}, s_color="color", s_weights="aa.weights")
 
     @staticmethod
-    def _pass(io, fragment: str, target: str, **samplers: str) -> None:
-        prog = io.programs.get("fullscreen.vert", fragment)
-        io.bind(prog, **samplers)
-        io.framebuffer([target]).use()
-        io.fullscreen(prog)
+    def _pass(io, fragment: str, outputs: dict, **samplers: str) -> None:
+        screen = io.screen_pass(fragment, outputs)
+        io.bind(screen.program, **samplers)
+        screen.draw()

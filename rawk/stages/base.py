@@ -18,6 +18,9 @@ from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Sequence
 import moderngl
 import numpy as np
 
+from ..context import GL_COMPUTE
+from ..shaders import SCREEN_GROUP
+
 if TYPE_CHECKING:
     from ..scene import Camera, Scene
     from ..settings import Settings
@@ -220,12 +223,17 @@ class FrameIO:
         """Clear the stencil of the bound framebuffer (moderngl's clear leaves it)."""
         self.gl.clear_stencil(value)
 
+    def texture_drawn(self, slot: str) -> moderngl.Texture:
+        """The texture a pass of the running stage draws ``slot`` into: its second texture
+        when the stage also reads it (see :meth:`framebuffer`)."""
+        p = self._pipeline
+        return p.textures[slot + BACK] if slot in p.in_place else p.textures[slot]
+
     def framebuffer(self, colors: Sequence[str], depth: str | None = None) -> moderngl.Framebuffer:
         """A framebuffer over these slots. A slot the stage both reads and writes is drawn
         into its second texture, so ``texture(slot)`` still gives the previous contents."""
-        p = self._pipeline
-        pick = lambda s: p.textures[s + BACK] if s in p.in_place else p.textures[s]
-        return p.framebuffer(tuple(pick(c) for c in colors), pick(depth) if depth else None)
+        pick = self.texture_drawn
+        return self._pipeline.framebuffer(tuple(pick(c) for c in colors), pick(depth) if depth else None)
 
     def fullscreen(self, program: moderngl.Program) -> None:
         self._pipeline.fullscreen_vao(program).render(moderngl.TRIANGLES, vertices=3)
@@ -257,6 +265,21 @@ class FrameIO:
             if member is not None:
                 member.value = unit
 
+    # -- full-screen passes -----------------------------------------------------------------
+    @property
+    def compute_screen(self) -> bool:
+        """Whether this frame's full-screen passes run as compute shaders (``screen_path``)."""
+        return self.settings.screen_path == "compute" and self.ctx.version_code >= GL_COMPUTE
+
+    def screen_pass(self, fragment: str, outputs: Mapping[str, str], defines: Mapping[str, object] | None = None,
+                    add: bool = False, stencil: str | None = None) -> "ScreenPass":
+        """A full-screen pass of ``fragment`` writing ``outputs`` (its output variables ->
+        slots, in location order), drawn by :meth:`ScreenPass.draw`. ``add`` adds it to what
+        the slots hold (ONE/ONE blending); ``stencil`` names the depth-stencil slot whose
+        stencil test (set by the stage) limits the draw, which a compute pass cannot use:
+        a stage that needs it checks ``compute_screen`` and selects its pixels in the shader."""
+        return ScreenPass(self, fragment, dict(outputs), defines, add, stencil)
+
     @contextmanager
     def timed(self, name: str):
         """Charge the GPU work inside to stage ``name`` rather than the running stage (the
@@ -265,4 +288,48 @@ class FrameIO:
             yield
 
 
-__all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FLIP_Y", "FRONT_FACE", "View", "FrameIO", "members"]
+class ScreenPass:
+    """A full-screen pass of one fragment file (``FrameIO.screen_pass``): a triangle over the
+    viewport into a framebuffer of its output slots, or with ``screen_path=compute`` the same
+    code as a compute shader storing to the slots' images (rawk.shaders.assemble_screen).
+    ``program`` takes the pass's samplers and uniforms (``io.bind``, ``io.uniforms``)."""
+
+    def __init__(self, io: FrameIO, fragment: str, outputs: dict[str, str],
+                 defines: Mapping[str, object] | None, add: bool, stencil: str | None) -> None:
+        self._io, self.outputs, self.add, self.stencil = io, outputs, add, stencil
+        self.compute = io.compute_screen
+        io.stats["screen_path"] = "compute" if self.compute else "fragment"
+        if self.compute:
+            p = io._pipeline
+            images = tuple((var, p.slot_format(slot), add) for var, slot in outputs.items())
+            self.program = io.programs.screen(fragment, defines, images)
+        else:
+            self.program = io.programs.get("fullscreen.vert", fragment, defines=defines)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """The size of the pass's (first) output, in pixels."""
+        return self._io.texture_drawn(next(iter(self.outputs.values()))).size
+
+    def draw(self) -> None:
+        io, ctx = self._io, self._io.ctx
+        if not self.compute:
+            io.framebuffer(list(self.outputs.values()), self.stencil).use()
+            if self.add:
+                ctx.blend_equation = moderngl.FUNC_ADD
+                ctx.blend_func = moderngl.ONE, moderngl.ONE
+                ctx.enable(moderngl.BLEND)
+            io.fullscreen(self.program)
+            if self.add:
+                ctx.disable(moderngl.BLEND)
+            return
+        for unit, slot in enumerate(self.outputs.values()):
+            io.texture_drawn(slot).bind_to_image(unit, read=self.add, write=True)
+        w, h = self.size
+        io.uniforms(self.program, u_screen_size=(w, h))
+        self.program.run(-(-w // SCREEN_GROUP), -(-h // SCREEN_GROUP))
+        # What the images hold is read next by samplers, framebuffers or readback.
+        ctx.memory_barrier()
+
+
+__all__ = ["Stage", "Target", "Value", "OVER", "FORMATS", "FLIP_Y", "FRONT_FACE", "View", "FrameIO", "ScreenPass", "members"]

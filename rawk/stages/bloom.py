@@ -32,40 +32,28 @@ class BloomStage(Stage):
         return settings.get("bloom.strength") > 0
 
     def execute(self, io) -> None:
-        ctx, s = io.ctx, io.settings
+        s = io.settings
         for slot in LEVEL_TARGETS:
             tex = io.texture(slot)
             tex.filter = (moderngl.LINEAR, moderngl.LINEAR)
             tex.repeat_x = tex.repeat_y = False
         levels = list(LEVEL_TARGETS)
-        prog = io.programs.get("fullscreen.vert", "post/bloom_prefilter.frag")
-        io.uniforms(prog, u_threshold=s.get("bloom.threshold"))
-        io.bind(prog, s_hdr="hdr")
-        io.framebuffer([levels[0]]).use()
-        io.fullscreen(prog)
-        prog = io.programs.get("fullscreen.vert", "post/bloom_down.frag")
+        screen = io.screen_pass("post/bloom_prefilter.frag", {"o_color": levels[0]})
+        io.uniforms(screen.program, u_threshold=s.get("bloom.threshold"))
+        io.bind(screen.program, s_hdr="hdr")
+        screen.draw()
         for src, dst in zip(levels, levels[1:]):
-            self._pass(io, prog, src, dst)
-        prog = io.programs.get("fullscreen.vert", "post/bloom_up.frag", defines={"COMPOSITE": False})
-        ctx.blend_equation = moderngl.FUNC_ADD
-        ctx.blend_func = moderngl.ONE, moderngl.ONE
-        ctx.enable(moderngl.BLEND)
-        for src, dst in zip(levels[:0:-1], levels[-2::-1]):
-            self._pass(io, prog, src, dst)
-        ctx.disable(moderngl.BLEND)
-        prog = io.programs.get("fullscreen.vert", "post/bloom_up.frag", defines={"COMPOSITE": True})
-        io.uniforms(prog, u_gain=s.get("bloom.strength") / LEVELS)
-        io.bind(prog, s_source=levels[0], s_hdr="hdr")
-        self._draw(io, prog, "post")
+            self._pass(io, io.screen_pass("post/bloom_down.frag", {"o_color": dst}), src)
+        for src, dst in zip(levels[:0:-1], levels[-2::-1]):   # each level added onto the one above
+            self._pass(io, io.screen_pass("post/bloom_up.frag", {"o_color": dst}, {"COMPOSITE": False},
+                                          add=True), src)
+        screen = io.screen_pass("post/bloom_up.frag", {"o_color": "post"}, {"COMPOSITE": True})
+        io.uniforms(screen.program, u_gain=s.get("bloom.strength") / LEVELS)
+        io.bind(screen.program, s_hdr="hdr")
+        self._pass(io, screen, levels[0])
 
     @staticmethod
-    def _pass(io, prog, src: str, dst: str) -> None:
-        io.bind(prog, s_source=src)
-        BloomStage._draw(io, prog, dst)
-
-    @staticmethod
-    def _draw(io, prog, dst: str) -> None:
-        fbo = io.framebuffer([dst])
-        io.uniforms(prog, u_size=tuple(float(v) for v in fbo.size))
-        fbo.use()
-        io.fullscreen(prog)
+    def _pass(io, screen, src: str) -> None:
+        io.bind(screen.program, s_source=src)
+        io.uniforms(screen.program, u_size=tuple(float(v) for v in screen.size))
+        screen.draw()

@@ -19,11 +19,10 @@ class DisplayStage(Stage):
         return {"color": Target("rgba8")}
 
     def execute(self, io) -> None:
-        prog = io.programs.get("fullscreen.vert", "display/tonemap.frag", defines=self.defines(io.settings))
-        io.bind(prog, s_hdr="post" if io.has("post") else "hdr")
-        self.uniforms(io, prog)
-        io.framebuffer(["color"]).use()
-        io.fullscreen(prog)
+        screen = io.screen_pass("display/tonemap.frag", {"o_color": "color"}, self.defines(io.settings))
+        io.bind(screen.program, s_hdr="post" if io.has("post") else "hdr")
+        self.uniforms(io, screen.program)
+        screen.draw()
 
     # For a stage that absorbs this one (include/display.glsl in its own shader).
     @staticmethod

@@ -50,7 +50,11 @@ class ResolveStage(Stage):
                    **ambient_defines(io.scene)}
         if display is not None:
             defines.update(display.defines(io.settings))
-        prog = io.programs.get("fullscreen.vert", "resolve/resolve.frag", defines=defines)
+        outputs = {"o_color": "hdr"} if hdr else {}
+        if display is not None:
+            outputs["o_display"] = "color"
+        screen = io.screen_pass("resolve/resolve.frag", outputs, defines)
+        prog = screen.program
         samplers = {"s_albedo": "gbuffer.albedo", "s_depth": "depth"}
         if has_light:
             samplers.update(s_specular="gbuffer.specular", s_light="light")
@@ -65,5 +69,4 @@ class ResolveStage(Stage):
                     u_background=tuple(io.scene.background))
         if display is not None:
             display.uniforms(io, prog)
-        io.framebuffer(["hdr"] * hdr + ["color"] * (display is not None)).use()
-        io.fullscreen(prog)
+        screen.draw()

@@ -141,9 +141,11 @@ class ScatterStage(Stage):
         # Taps count up to the kind's profile radius off the tangent plane (sss.width for
         # skin: the ratio is exactly 1).
         guard = s.get("sss.width") * (kind.radius_mm / PROFILE_RADIUS_MM)
+        # A compute pass has no stencil test: it selects the kind's pixels by their id too.
+        discard = self.mask == "discard" or io.compute_screen
         frame = _Frame(
-            discard=self.mask == "discard",
-            defines={"MASK_DISCARD": self.mask == "discard", "KIND_ID": kind.id, "SPECULAR_RGB": rgb,
+            discard=discard,
+            defines={"MASK_DISCARD": discard, "KIND_ID": kind.id, "SPECULAR_RGB": rgb,
                      **gbuffer_defines(s), **ambient_defines(io.scene)},
             uniforms={"u_pixel_size": (2.0 / (view.proj[0, 0] * view.width), 2.0 / (view.proj[1, 1] * view.height)),
                       "u_orthographic": float(view.orthographic),
@@ -166,58 +168,55 @@ class ScatterStage(Stage):
             io.gl.stencil(False)
 
     @staticmethod
-    def _target(io, frame: _Frame, slot: str) -> moderngl.Framebuffer:
-        """The framebuffer a pass draws into: with the stencil, unless discarding."""
-        return io.framebuffer([slot], None if frame.discard else "zbuffer")
+    def _screen(io, frame: _Frame, fragment: str, slot: str, defines: dict | None = None,
+                add: bool = False, output: str = "o_color"):
+        """A pass of the kind's pixels into ``slot``: under the stencil, unless discarding."""
+        return io.screen_pass(fragment, {output: slot}, {**frame.defines, **(defines or {})},
+                              add=add, stencil=None if frame.discard else "zbuffer")
 
     def _irradiance(self, io, frame: _Frame) -> None:
-        prog = io.programs.get("fullscreen.vert", "skin/irradiance.frag", defines=frame.defines)
         io.framebuffer([self.diffuse]).clear()   # mask 0 wherever the pass does not draw
-        self._target(io, frame, self.diffuse).use()
-        io.bind(prog, s_albedo="gbuffer.albedo", s_light="light")
-        io.fullscreen(prog)
+        screen = self._screen(io, frame, "skin/irradiance.frag", self.diffuse, output="o_irradiance")
+        io.bind(screen.program, s_albedo="gbuffer.albedo", s_light="light")
+        screen.draw()
 
     def _jittered(self, io, frame: _Frame) -> None:
         n = io.settings.get("sss.samples")
-        prog = io.programs.get("fullscreen.vert", "skin/jittered.frag", defines={**frame.defines, "TAPS": n})
+        screen = self._screen(io, frame, "skin/jittered.frag", "hdr", {"TAPS": n})
+        prog = screen.program
         offsets, weights = _uniform_arrays(self.name, "jittered", n)
         prog["u_offsets"].write(offsets)
         prog["u_weights"].write(weights)
         unit = self.kind.kernel_mm / PROFILE_RADIUS_MM * io.settings.get("sss.width")
         io.uniforms(prog, u_unit=unit, **frame.uniforms)
-        self._target(io, frame, "hdr").use()
         io.bind(prog, s_diffuse=self.diffuse, s_depth="depth", **frame.samplers)
-        io.fullscreen(prog)
+        screen.draw()
 
     def _separable(self, io, frame: _Frame) -> None:
-        ctx, n = io.ctx, io.settings.get("sss.samples")
-        prog = io.programs.get("fullscreen.vert", "skin/separable.frag", defines={**frame.defines, "TAPS": n})
+        n = io.settings.get("sss.samples")
+        across = self._screen(io, frame, "skin/separable.frag", self.temp, {"TAPS": n})
+        down = self._screen(io, frame, "skin/separable.frag", self.blur, {"TAPS": n}, add=True)
         taps, _ = _uniform_arrays(self.name, "separable", n)   # offsets only: weights are per pixel
-        prog["u_taps"].write(taps)
-        io.uniforms(prog, **frame.uniforms)
+        for prog in {across.program, down.program}:
+            prog["u_taps"].write(taps)
+            io.uniforms(prog, **frame.uniforms)
         mm = io.settings.get("sss.width") / PROFILE_RADIUS_MM   # metres per mm of profile
         io.framebuffer([self.blur]).clear()
         # Every horizontal pass draws the same (the kind's) pixels: one clear keeps the rest at 0.
         io.framebuffer([self.temp]).clear()
-        ctx.blend_equation = moderngl.FUNC_ADD
-        ctx.blend_func = moderngl.ONE, moderngl.ONE
         for variance, weight in zip(self.kind.variances, self.kind.weights):
-            io.uniforms(prog, u_sigma=math.sqrt(variance) * mm)
-            self._target(io, frame, self.temp).use()
-            io.uniforms(prog, u_dir=(1.0, 0.0), u_weight=(1.0, 1.0, 1.0), u_alpha=1.0)
-            io.bind(prog, s_input=self.diffuse, s_depth="depth")
-            io.fullscreen(prog)
-            self._target(io, frame, self.blur).use()
-            io.uniforms(prog, u_dir=(0.0, 1.0), u_weight=weight, u_alpha=0.0)
-            io.bind(prog, s_input=self.temp, s_depth="depth")
-            ctx.enable(moderngl.BLEND)
-            io.fullscreen(prog)
-            ctx.disable(moderngl.BLEND)
-        prog = io.programs.get("fullscreen.vert", "skin/composite.frag", defines=frame.defines)
-        io.uniforms(prog, **frame.uniforms)   # those of the ambient light; the rest it lacks
-        self._target(io, frame, "hdr").use()
-        io.bind(prog, s_blur=self.blur, **frame.samplers)
-        io.fullscreen(prog)
+            io.uniforms(across.program, u_sigma=math.sqrt(variance) * mm, u_dir=(1.0, 0.0),
+                        u_weight=(1.0, 1.0, 1.0), u_alpha=1.0)
+            io.bind(across.program, s_input=self.diffuse, s_depth="depth")
+            across.draw()
+            io.uniforms(down.program, u_sigma=math.sqrt(variance) * mm, u_dir=(0.0, 1.0),
+                        u_weight=weight, u_alpha=0.0)
+            io.bind(down.program, s_input=self.temp, s_depth="depth")
+            down.draw()
+        screen = self._screen(io, frame, "skin/composite.frag", "hdr")
+        io.uniforms(screen.program, **frame.uniforms)   # those of the ambient light; the rest it lacks
+        io.bind(screen.program, s_blur=self.blur, **frame.samplers)
+        screen.draw()
 
 
 class SkinStage(ScatterStage):

@@ -1,0 +1,168 @@
+"""screen_path=compute: the full-screen passes after lighting (resolve, display, the
+screen-space materials, bloom, AA) run as compute shaders built from their fragment files,
+and write what the fragment passes write; without GL 4.3 the fragment passes run."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rawk
+from rawk.errors import ContextError
+from rawk.meshes import primitive
+from rawk.scene import transform_matrix
+from rawk.shaders import assemble_screen
+
+ROOT = Path(__file__).resolve().parent.parent
+HEMISPHERE = {"sky": [0.3, 0.35, 0.5], "ground": [0.08, 0.06, 0.04], "up": [0.2, 1.0, -0.1]}
+
+
+@pytest.fixture(scope="module")
+def cctx():
+    from rawk.context import create_headless
+    ctx = create_headless()
+    if ctx.version_code < 430:
+        pytest.skip("this driver offers no GL 4.3: only the fallback can be tested")
+    yield ctx
+    ctx.release()
+
+
+def skin_scene(kind="skin", ambient=(0.03, 0.03, 0.03)):
+    """A scattering sphere on an opaque, partly emissive floor, lit from the side and the back."""
+    scene = rawk.Scene(camera=rawk.Camera(position=(0.0, 1.0, 3.0), target=(0.0, 0.5, 0.0), fov_y=40.0),
+                       ambient=ambient)
+    scene.add_mesh(primitive("plane", size=[6, 6]), material=rawk.Material(albedo=(0.5, 0.5, 0.5), specular=0.2))
+    scene.add_mesh(primitive("box", extents=[0.4, 0.4, 0.4]),
+                   material=rawk.Material(albedo=(0.2, 0.3, 0.4), emissive=(0.5, 0.2, 0.1)),
+                   transform=transform_matrix((-0.9, 0.2, 0.3)))
+    scene.add_mesh(primitive("sphere", radius=0.5, segments=48),
+                   material=rawk.Material(albedo=(0.8, 0.6, 0.5), specular=0.3, specular_power=40, kind=kind),
+                   transform=transform_matrix((0, 0.5, 0)))
+    scene.add_light(rawk.PointLight(position=(1.5, 1.5, 1.0), radius=5, intensity=2))
+    scene.add_light(rawk.PointLight(position=(-0.6, 0.3, -0.9), radius=1.5, color=(1.0, 0.4, 0.2), intensity=4))
+    return scene
+
+
+def hot_scene():
+    """A floor and a white box under a strong small light (radiance up to ~20: bloom)."""
+    scene = rawk.Scene(camera=rawk.Camera(position=(0.0, 4.0, 0.0), target=(0, 0, 0), up=(0, 0, -1), fov_y=60.0),
+                       ambient=(0.05, 0.05, 0.05))
+    scene.add_mesh(primitive("plane", size=[8, 8]), material=rawk.Material(albedo=(0.5, 0.5, 0.5)))
+    scene.add_mesh(primitive("box", extents=[0.3, 0.3, 0.3]), material=rawk.Material(albedo=(1, 1, 1)),
+                   transform=transform_matrix((0.4, 0.15, -0.3), (0, 0.5, 0)))
+    scene.add_light(rawk.PointLight(position=(0.4, 0.6, -0.3), radius=0.6, intensity=40))
+    return scene
+
+
+# (scene, settings): every full-screen pass and each of its variants.
+CASES = {
+    "skin jittered, bloom, fxaa": (skin_scene, {"sss.mode": "jittered", "aa": "fxaa"}),
+    "skin separable, mlaa": (skin_scene, {"sss.mode": "separable", "aa": "mlaa"}),
+    "marble, hemisphere ambient": (lambda: skin_scene("marble", HEMISPHERE), {"sss.mode": "jittered"}),
+    "rgb specular, no post": (skin_scene, {"specular": "rgb", "bloom.strength": 0.0, "aa": "none"}),
+    "bloom, mlaa": (hot_scene, {"bloom.strength": 0.3, "aa": "mlaa"}),
+    "display in resolve": (hot_scene, {"bloom.strength": 0.0, "aa": "fxaa"}),
+}
+
+
+def render_both(ctx, scene, width, height, settings, outputs):
+    frames = {}
+    for path in ("fragment", "compute"):
+        s = rawk.Settings.from_dict({**settings, "screen_path": path})
+        with rawk.Renderer(width, height, settings=s, ctx=ctx, strict_gl=True) as r:
+            frames[path] = r.render(scene, outputs=outputs)
+    return frames
+
+
+# The same code on the same inputs: llvmpipe writes identical bits. A driver may compile the
+# two shader kinds differently (contracting a multiply-add): within an fp16 target's rounding
+# (2^-10 relative) and one 8-bit step of the display colour.
+HDR_RTOL, HDR_ATOL = 2e-3, 1e-5
+
+
+@pytest.mark.parametrize("size", [(1, 1), (17, 13), (48, 40)])
+@pytest.mark.parametrize("case", list(CASES))
+def test_compute_passes_write_what_the_fragment_passes_write(cctx, case, size):
+    build, settings = CASES[case]
+    scene = build()
+    frames = render_both(cctx, scene, *size, settings, ("color", "hdr"))
+    a, b = frames["fragment"], frames["compute"]
+    assert a.stats["screen_path"] == "fragment" and b.stats["screen_path"] == "compute"
+    assert a.stats["stages"] == b.stats["stages"]
+    assert np.isfinite(b.hdr).all()
+    np.testing.assert_allclose(b.hdr, a.hdr, rtol=HDR_RTOL, atol=HDR_ATOL)
+    assert np.abs(b.color.astype(int) - a.color.astype(int)).max() <= 1
+    if size == (48, 40):   # the scene is on screen: the comparison compares something
+        assert a.hdr.max() > 0.2 and np.ptp(a.color) > 50
+
+
+def test_display_inside_resolve_writes_only_the_colour(cctx):
+    """With no hdr asked for, resolve runs display in its pass and writes only the colour."""
+    frames = render_both(cctx, hot_scene(), 40, 32, {"bloom.strength": 0.0, "aa": "none"}, ("color",))
+    a, b = frames["fragment"], frames["compute"]
+    assert "resolve+display" in b.stats["gpu_ms"]
+    assert np.array_equal(a.color, b.color) or np.abs(a.color.astype(int) - b.color.astype(int)).max() <= 1
+
+
+def test_a_compute_pass_leaves_other_kinds_pixels_as_they_were(cctx):
+    """The skin pass runs on skin pixels only: every other pixel is resolve's, bit for bit."""
+    scene = skin_scene()
+    s = {"bloom.strength": 0.0, "aa": "none", "screen_path": "compute"}
+    with rawk.Renderer(48, 40, settings=rawk.Settings.from_dict({**s, "sss.mode": "jittered"}), ctx=cctx) as r:
+        on = r.render(scene, outputs=("hdr", "instance"))
+    with rawk.Renderer(48, 40, settings=rawk.Settings.from_dict({**s, "sss.mode": "off"}), ctx=cctx) as r:
+        off = r.render(scene, outputs=("hdr",))
+    skin = on.instance == 2
+    assert skin.sum() > 100 and (~skin).sum() > 100
+    assert np.array_equal(on.hdr[~skin], off.hdr[~skin])
+    assert np.abs(on.hdr[skin] - off.hdr[skin]).max() > 1e-3   # and scattered its own
+
+
+def test_a_fragment_file_without_the_named_output_is_a_clear_error(tmp_path):
+    frag = tmp_path / "grade.frag"
+    frag.write_text("out vec4 o_color;\nvoid main() { o_color = vec4(1.0); }\n")
+    source, _ = assemble_screen(frag, {}, (("o_color", "rgba16f", False),))
+    assert "imageStore(c_out0, texel, o_color);" in source
+    with pytest.raises(ContextError, match=r"grade.frag declares no fragment output o_graded \(it declares o_color\)"):
+        assemble_screen(frag, {}, (("o_graded", "rgba16f", False),))
+
+
+def test_without_gl43_screen_compute_runs_the_fragment_passes():
+    """A 3.3 context (Mesa's version override, in a fresh process): no error, the fragment
+    passes run and `rawk info` says so."""
+    script = textwrap.dedent("""
+        import sys
+        sys.path.insert(0, "tests")
+        import numpy as np, rawk
+        from rawk.context import create_headless
+        from test_screen_compute import skin_scene
+        ctx = create_headless()
+        if ctx.version_code >= 430:
+            print("VERSION", ctx.version_code)
+            sys.exit(0)
+        hdr = {}
+        for path in ("fragment", "compute"):
+            s = rawk.Settings(screen_path=path)
+            with rawk.Renderer(32, 24, settings=s, ctx=ctx, strict_gl=True) as r:
+                frame = r.render(skin_scene(), outputs=("hdr",))
+                print("PATH", path, frame.stats["screen_path"])
+                hdr[path] = frame.hdr
+        print("SAME", bool(np.array_equal(hdr["fragment"], hdr["compute"])))
+    """)
+    env = {**os.environ, "MESA_GL_VERSION_OVERRIDE": "3.3"}
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    if out.stdout.startswith("VERSION"):
+        pytest.skip(f"the driver ignores MESA_GL_VERSION_OVERRIDE ({out.stdout.strip()})")
+    assert "PATH compute fragment" in out.stdout and "PATH fragment fragment" in out.stdout
+    assert "SAME True" in out.stdout
+    info = subprocess.run([sys.executable, "-m", "rawk", "info"], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert info.returncode == 0, info.stderr
+    assert "screen_path=compute runs fragment" in info.stdout
