@@ -42,12 +42,11 @@ class ColorGrade(Stage):
         return {"hdr": HDR}          # read and written: updated in place, same format
 
     def execute(self, io) -> None:
-        prog = io.programs.get("fullscreen.vert", GRADE)
-        io.bind(prog, s_hdr="hdr")   # the contents so far: the pass draws into a second texture
-        io.uniforms(prog, u_matrix=self.matrix, u_saturation=self.saturation,
+        grade = io.screen_pass(GRADE, {"o_color": "hdr"})   # the shader's output -> the slot
+        io.bind(grade.program, s_hdr="hdr")   # the contents so far: the pass draws into a second texture
+        io.uniforms(grade.program, u_matrix=self.matrix, u_saturation=self.saturation,
                     u_gain=self.gain, u_lift=self.lift)
-        io.framebuffer(["hdr"]).use()
-        io.fullscreen(prog)
+        grade.draw()
 
 
 def build() -> rawk.Scene:
