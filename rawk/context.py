@@ -17,7 +17,7 @@ import moderngl
 from .errors import ContextError
 
 GL_REQUIRED = 330
-GL_COMPUTE = 430      # compute shaders: light_bounds=compute
+GL_COMPUTE = 430      # compute shaders: light_bounds=compute, screen_path=compute
 _DEBIAN_HINT = "install the Debian packages libegl1 and libgl1-mesa-dri (or your GPU vendor's EGL driver)"
 
 
