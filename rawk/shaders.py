@@ -203,6 +203,11 @@ def _explain(log: str, files_by_stage: dict[str, list[str]]) -> str:
     return "\n".join(lines) if lines else "(no driver message)"
 
 
+def _defines_key(defines: Mapping[str, object]) -> tuple:
+    """A program cache key's part for ``defines``: independent of their order."""
+    return tuple(sorted((k, _define_value(v)) for k, v in defines.items()))
+
+
 class ProgramCache:
     """One compiled program per (files, defines); programs are built once and reused."""
 
@@ -214,8 +219,7 @@ class ProgramCache:
             defines: Mapping[str, object] | None = None, varyings: tuple[str, ...] = ()) -> moderngl.Program:
         vertex, fragment, geometry = _name(vertex), _name(fragment), _name(geometry)
         defines = dict(defines or {})
-        key = (vertex, fragment, geometry, tuple(sorted((k, _define_value(v)) for k, v in defines.items())),
-               tuple(varyings))
+        key = (vertex, fragment, geometry, _defines_key(defines), tuple(varyings))
         prog = self._cache.get(key)
         if prog is None:
             sources, files = {}, {}
@@ -236,17 +240,8 @@ class ProgramCache:
         """The compute shader ``glsl/<name>`` (GL 4.3), built once per set of defines."""
         name = _name(name)
         defines = dict(defines or {})
-        key = ("compute", name, tuple(sorted((k, _define_value(v)) for k, v in defines.items())))
-        prog = self._cache.get(key)
-        if prog is None:
-            source, files = assemble(name, defines)
-            try:
-                prog = self.ctx.compute_shader(source)
-            except moderngl.Error as e:
-                raise ContextError(f"GLSL compute shader ({name}) failed to build:\n"
-                                   f"{_explain(str(e), {'compute_shader': files})}") from None
-            self._cache[key] = prog
-        return prog
+        return self._compute(("compute", name, _defines_key(defines)), lambda: assemble(name, defines),
+                             f"GLSL compute shader ({name}) failed to build")
 
     def screen(self, fragment: str, defines: Mapping[str, object] | None,
                outputs: tuple[tuple[str, str, bool], ...]) -> moderngl.ComputeShader:
@@ -254,14 +249,20 @@ class ProgramCache:
         built once per set of defines and outputs."""
         fragment = _name(fragment)
         defines = dict(defines or {})
-        key = ("screen", fragment, tuple(sorted((k, _define_value(v)) for k, v in defines.items())), outputs)
+        return self._compute(("screen", fragment, _defines_key(defines), outputs),
+                             lambda: assemble_screen(fragment, defines, outputs),
+                             f"GLSL screen pass ({fragment}) failed to build as a compute shader")
+
+    def _compute(self, key: tuple, assemble_source, failure: str) -> moderngl.ComputeShader:
+        """The cached compute shader ``key``, else built from ``assemble_source()`` (a
+        ContextError starting with ``failure`` where the driver refuses it)."""
         prog = self._cache.get(key)
         if prog is None:
-            source, files = assemble_screen(fragment, defines, outputs)
+            source, files = assemble_source()
             try:
                 prog = self.ctx.compute_shader(source)
             except moderngl.Error as e:
-                raise ContextError(f"GLSL screen pass ({fragment}) failed to build as a compute shader:\n"
+                raise ContextError(f"{failure}:\n"
                                    f"{_explain(str(e), {'compute_shader': files})}") from None
             self._cache[key] = prog
         return prog
