@@ -303,7 +303,8 @@ def _info(args) -> int:
         probe.add_light(PointLight(position=(0, 1, 0), radius=2, shadows=True))
         print(f"shadow.path auto: {r.render(probe).stats['shadow_path']}")
         # light_bounds=compute needs GL 4.3; without it the box path runs.
-        from .stages.compute import compute_available, light_path
+        from .context import compute_available
+        from .stages.compute import light_path
         print(f"compute shaders (GL 4.3): {'yes' if compute_available(r.ctx) else 'no'}")
         print(f"light path: {light_path(r.ctx, r.settings)} (light_bounds={r.settings.light_bounds}); "
               f"light_bounds=compute runs {light_path(r.ctx, r.settings.replace({'light_bounds': 'compute'}))}")

@@ -18,6 +18,13 @@ from .errors import ContextError
 
 GL_REQUIRED = 330
 GL_COMPUTE = 430      # compute shaders: light_bounds=compute, screen_path=compute
+
+
+def compute_available(ctx: moderngl.Context) -> bool:
+    """Whether ``ctx`` runs compute shaders (OpenGL 4.3)."""
+    return ctx.version_code >= GL_COMPUTE
+
+
 _DEBIAN_HINT = "install the Debian packages libegl1 and libgl1-mesa-dri (or your GPU vendor's EGL driver)"
 
 

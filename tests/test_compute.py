@@ -14,8 +14,8 @@ from test_render import TOP, bounded_scene, exact_plane, plane_scene, random_lig
 from test_shadows import many_shadowed_lights
 
 import rawk
+from rawk.context import compute_available
 from rawk.stages import compute
-from rawk.stages.compute import compute_available
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -17,9 +17,9 @@ from test_skin import sphere_on_floor
 
 import rawk
 from rawk import model, shaders
+from rawk.context import compute_available
 from rawk.errors import ContextError
 from rawk.stages.base import FORMATS
-from rawk.stages.compute import compute_available
 from rawk.stages.geometry import LAYOUTS, MATERIAL_ID
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Sequence
 import moderngl
 import numpy as np
 
-from ..context import GL_COMPUTE
+from ..context import compute_available
 from ..shaders import SCREEN_GROUP
 
 if TYPE_CHECKING:
@@ -269,7 +269,7 @@ class FrameIO:
     @property
     def compute_screen(self) -> bool:
         """Whether this frame's full-screen passes run as compute shaders (``screen_path``)."""
-        return self.settings.screen_path == "compute" and self.ctx.version_code >= GL_COMPUTE
+        return self.settings.screen_path == "compute" and compute_available(self.ctx)
 
     def screen_pass(self, fragment: str, outputs: Mapping[str, str], defines: Mapping[str, object] | None = None,
                     add: bool = False, stencil: str | None = None) -> "ScreenPass":

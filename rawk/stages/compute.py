@@ -19,7 +19,7 @@ import time
 import moderngl
 
 from .. import cache
-from ..context import GL_COMPUTE
+from ..context import compute_available
 from ..errors import ContextError
 from .slots import gbuffer_defines, normal_samplers
 
@@ -38,11 +38,6 @@ CHUNK = 256
 # Storage-buffer ranges start at multiples of 16 records (1,792 bytes = 7 x 256), which
 # meets any GL_SHADER_STORAGE_BUFFER_OFFSET_ALIGNMENT (at most 256 by the spec).
 ALIGN_LIGHTS = 16
-
-
-def compute_available(ctx: moderngl.Context) -> bool:
-    """Whether ``ctx`` runs compute shaders (OpenGL 4.3)."""
-    return ctx.version_code >= GL_COMPUTE
 
 
 def bind_lights(ctx: moderngl.Context) -> int:
