@@ -1,6 +1,12 @@
 """Shared GL fixtures: one EGL context for the session, GL errors checked around each use."""
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -134,3 +140,31 @@ def light_sums(p, n, eye, lights, power):
         spec_rgb += a * lobe[..., None]
         spec_lum += lum(a * lobe[..., None])
     return diffuse, spec_rgb, spec_lum
+
+
+def run_under_gl33(script: str) -> tuple[str, str]:
+    """``script`` and then ``rawk info``, each in a fresh process whose context is GL 3.3
+    (Mesa's version override); skips where the driver ignores the override. The script runs
+    in the checkout with ``tests`` on its path, ``np``, ``rawk`` and ``ctx`` (a headless
+    context) defined. Returns both processes' standard output."""
+    prelude = textwrap.dedent("""
+        import sys
+        sys.path.insert(0, "tests")
+        import numpy as np, rawk
+        from rawk.context import create_headless
+        ctx = create_headless()
+        if ctx.version_code >= 430:
+            print("VERSION", ctx.version_code)
+            sys.exit(0)
+    """)
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ, "MESA_GL_VERSION_OVERRIDE": "3.3"}
+    out = subprocess.run([sys.executable, "-c", prelude + textwrap.dedent(script)], cwd=root, env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    if out.stdout.startswith("VERSION"):
+        pytest.skip(f"the driver ignores MESA_GL_VERSION_OVERRIDE ({out.stdout.strip()})")
+    info = subprocess.run([sys.executable, "-m", "rawk", "info"], cwd=root, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert info.returncode == 0, info.stderr
+    return out.stdout, info.stdout

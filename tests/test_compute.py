@@ -2,14 +2,13 @@
 writes against the one the per-light boxes (gs) blend, and the fallback without GL 4.3."""
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_under_gl33
 from test_render import TOP, bounded_scene, exact_plane, plane_scene, random_lights
 from test_shadows import many_shadowed_lights
 
@@ -181,16 +180,8 @@ def test_the_frame_equals_the_boxes_frame(cctx):
 def test_without_gl43_compute_falls_back_to_the_boxes():
     """A 3.3 context (Mesa's version override, in a fresh process): no error, the boxes run,
     `rawk info` says so."""
-    script = textwrap.dedent("""
-        import sys
-        sys.path.insert(0, "tests")
-        import numpy as np, rawk
-        from rawk.context import create_headless
+    out, info = run_under_gl33("""
         from test_compute import shadowed_scene
-        ctx = create_headless()
-        if ctx.version_code >= 430:
-            print("VERSION", ctx.version_code)
-            sys.exit(0)
         hdr = {}
         for bounds in ("gs", "compute"):
             with rawk.Renderer(32, 24, settings=rawk.Settings(light_bounds=bounds), ctx=ctx, strict_gl=True) as r:
@@ -199,19 +190,10 @@ def test_without_gl43_compute_falls_back_to_the_boxes():
                 hdr[bounds] = frame.hdr
         print("SAME", bool(np.array_equal(hdr["gs"], hdr["compute"])))
     """)
-    env = {**os.environ, "MESA_GL_VERSION_OVERRIDE": "3.3"}
-    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True,
-                         text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    if out.stdout.startswith("VERSION"):
-        pytest.skip(f"the driver ignores MESA_GL_VERSION_OVERRIDE ({out.stdout.strip()})")
-    assert "PATH compute gs" in out.stdout and "PATH gs gs" in out.stdout
-    assert "SAME True" in out.stdout
-    info = subprocess.run([sys.executable, "-m", "rawk", "info"], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=300)
-    assert info.returncode == 0, info.stderr
-    assert "compute shaders (GL 4.3): no" in info.stdout
-    assert "light_bounds=compute runs gs" in info.stdout
+    assert "PATH compute gs" in out and "PATH gs gs" in out
+    assert "SAME True" in out
+    assert "compute shaders (GL 4.3): no" in info
+    assert "light_bounds=compute runs gs" in info
 
 
 def test_rawk_info_says_compute_runs(cctx):

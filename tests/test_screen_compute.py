@@ -3,14 +3,9 @@ screen-space materials, bloom, AA) run as compute shaders built from their fragm
 and write what the fragment passes write; without GL 4.3 the fragment passes run."""
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-import textwrap
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import run_under_gl33
 
 import rawk
 from rawk.errors import ContextError
@@ -18,7 +13,6 @@ from rawk.meshes import primitive
 from rawk.scene import transform_matrix
 from rawk.shaders import assemble_screen
 
-ROOT = Path(__file__).resolve().parent.parent
 HEMISPHERE = {"sky": [0.3, 0.35, 0.5], "ground": [0.08, 0.06, 0.04], "up": [0.2, 1.0, -0.1]}
 
 
@@ -135,16 +129,8 @@ def test_a_fragment_file_without_the_named_output_is_a_clear_error(tmp_path):
 def test_without_gl43_screen_compute_runs_the_fragment_passes():
     """A 3.3 context (Mesa's version override, in a fresh process): no error, the fragment
     passes run and `rawk info` says so."""
-    script = textwrap.dedent("""
-        import sys
-        sys.path.insert(0, "tests")
-        import numpy as np, rawk
-        from rawk.context import create_headless
+    out, info = run_under_gl33("""
         from test_screen_compute import skin_scene
-        ctx = create_headless()
-        if ctx.version_code >= 430:
-            print("VERSION", ctx.version_code)
-            sys.exit(0)
         hdr = {}
         for path in ("fragment", "compute"):
             s = rawk.Settings(screen_path=path)
@@ -154,15 +140,6 @@ def test_without_gl43_screen_compute_runs_the_fragment_passes():
                 hdr[path] = frame.hdr
         print("SAME", bool(np.array_equal(hdr["fragment"], hdr["compute"])))
     """)
-    env = {**os.environ, "MESA_GL_VERSION_OVERRIDE": "3.3"}
-    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True,
-                         text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    if out.stdout.startswith("VERSION"):
-        pytest.skip(f"the driver ignores MESA_GL_VERSION_OVERRIDE ({out.stdout.strip()})")
-    assert "PATH compute fragment" in out.stdout and "PATH fragment fragment" in out.stdout
-    assert "SAME True" in out.stdout
-    info = subprocess.run([sys.executable, "-m", "rawk", "info"], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=300)
-    assert info.returncode == 0, info.stderr
-    assert "screen_path=compute runs fragment" in info.stdout
+    assert "PATH compute fragment" in out and "PATH fragment fragment" in out
+    assert "SAME True" in out
+    assert "screen_path=compute runs fragment" in info
