@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import rawk
-from rawk.context import create_headless
+from rawk.context import compute_available, create_headless
 
 
 @pytest.fixture(autouse=True, scope="session")
@@ -61,6 +61,14 @@ def gl_ctx():
     ctx = create_headless()
     yield ctx
     ctx.release()
+
+
+@pytest.fixture
+def cctx(gl_ctx):
+    """The session's context, where it runs compute shaders (GL 4.3)."""
+    if not compute_available(gl_ctx):
+        pytest.skip("this driver offers no GL 4.3: only the fallback can be tested")
+    return gl_ctx
 
 
 @pytest.fixture

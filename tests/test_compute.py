@@ -13,18 +13,9 @@ from test_render import TOP, bounded_scene, exact_plane, plane_scene, random_lig
 from test_shadows import many_shadowed_lights
 
 import rawk
-from rawk.context import compute_available
 from rawk.stages import compute
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-@pytest.fixture
-def cctx(gl_ctx):
-    """The session's context, where it runs compute shaders."""
-    if not compute_available(gl_ctx):
-        pytest.skip("this driver offers no GL 4.3: only the fallback can be tested")
-    return gl_ctx
 
 
 def light_buffers(gl_ctx, scene, width, height, **settings):

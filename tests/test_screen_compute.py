@@ -16,16 +16,6 @@ from rawk.shaders import assemble_screen
 HEMISPHERE = {"sky": [0.3, 0.35, 0.5], "ground": [0.08, 0.06, 0.04], "up": [0.2, 1.0, -0.1]}
 
 
-@pytest.fixture(scope="module")
-def cctx():
-    from rawk.context import create_headless
-    ctx = create_headless()
-    if ctx.version_code < 430:
-        pytest.skip("this driver offers no GL 4.3: only the fallback can be tested")
-    yield ctx
-    ctx.release()
-
-
 def skin_scene(kind="skin", ambient=(0.03, 0.03, 0.03)):
     """A scattering sphere on an opaque, partly emissive floor, lit from the side and the back."""
     scene = rawk.Scene(camera=rawk.Camera(position=(0.0, 1.0, 3.0), target=(0.0, 0.5, 0.0), fov_y=40.0),
