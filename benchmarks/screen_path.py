@@ -1,7 +1,8 @@
-"""The full-screen passes after lighting as fragment passes and as compute shaders
-(setting ``screen_path``): per-stage GPU ms and the frame's wall ms of the RawK demo, both
-renderers open at once and their frames alternating, so a shared machine's load hits them
-alike.
+"""The full-screen passes after lighting as fragment passes, as compute shaders and as
+``auto`` chooses per stage (setting ``screen_path``): per-stage GPU ms and the frame's wall
+ms of the RawK demo, the three renderers open at once and their frames alternating, so a
+shared machine's load hits them alike. ``auto`` measures on its first frame (or takes what
+the user's cache remembers for this GPU); the ways it chose are printed.
 
     python benchmarks/screen_path.py [--size 1920x1080] [--frames 20] [--rounds 3]
                                      [--set light_bounds=compute ...]
@@ -21,7 +22,7 @@ import rawk
 import timing
 from rawk.demo import demo_scene
 
-PATHS = ("fragment", "compute")
+PATHS = ("fragment", "compute", "auto")
 
 
 def main() -> None:
@@ -47,7 +48,8 @@ def main() -> None:
         for _ in range(args.rounds):
             for p, r in renderers.items():
                 t = timing.frames(r, scene, args.frames, warmup=1)
-                row = {"path": p, "ran": t.stats[-1].get("screen_path"), "wall_ms": round(t.wall_ms, 3),
+                row = {"path": p, "ran": t.stats[-1].get("screen_path"),
+                       "ways": t.stats[-1].get("screen_paths"), "wall_ms": round(t.wall_ms, 3),
                        "gpu_total_ms": round(t.gpu_total_ms, 3),
                        "gpu_ms": {k: round(v, 3) for k, v in t.gpu_ms.items()}}
                 rows[p].append(row)
@@ -66,6 +68,7 @@ def main() -> None:
         cells = [f"{med([r['gpu_ms'].get(s, 0.0) for r in rows[p]]):.3f}" for s in stages]
         cells += [f"{med([r['gpu_total_ms'] for r in rows[p]]):.3f}", f"{med([r['wall_ms'] for r in rows[p]]):.2f}"]
         print(f"| {p} (ran {rows[p][0]['ran']}) | " + " | ".join(cells) + " |")
+    print(f"auto's ways: {rows['auto'][0]['ways']}")
 
 
 if __name__ == "__main__":

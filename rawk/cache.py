@@ -15,6 +15,12 @@ _MAX_BYTES = 1 << 20
 _warned: set[str] = set()
 
 
+def gpu_key(ctx) -> str:
+    """The key a measured choice is remembered under: the GPU and its driver version (a
+    driver update measures again)."""
+    return f"{ctx.info['GL_RENDERER']} | {ctx.info['GL_VERSION']}"
+
+
 def folder() -> Path:
     return Path(os.environ.get("RAWK_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"), "rawk"))

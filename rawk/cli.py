@@ -312,6 +312,10 @@ def _info(args) -> int:
         print(f"light_bounds auto: {'not measured yet' if auto == 'auto' else auto}")
         screen = "compute" if compute_available(r.ctx) else "fragment"
         print(f"full-screen passes: {r.settings.screen_path} (screen_path); screen_path=compute runs {screen}")
+        from .screen_auto import ScreenPaths
+        chosen = ScreenPaths(r.ctx).known() if compute_available(r.ctx) else {}
+        print("screen_path auto: " + (", ".join(f"{step} {way}" for step, way in sorted(chosen.items()))
+                                      or ("not measured yet" if compute_available(r.ctx) else "fragment")))
     return 0
 
 

@@ -12,6 +12,7 @@ from .errors import ContextError, PipelineError
 from .graph import order
 from .gpu_scene import GpuScene
 from .scene import Scene
+from .screen_auto import AUTO_MIN_PIXELS, ScreenPaths
 from .settings import Settings
 from .shaders import ProgramCache
 from .stages.base import BACK, FORMATS, FRONT_FACE, OVER, FrameIO, Stage, Target, Value, View, members
@@ -27,6 +28,7 @@ class Pipeline:
         self.programs = ProgramCache(ctx)
         self.gpu_scene = GpuScene(ctx, gl)
         self.timers = GpuTimers(gl)
+        self.screen_paths = ScreenPaths(ctx)         # screen_path=auto's choices
         self.textures: dict[str, moderngl.Texture] = {}
         self._specs: dict[str, tuple[Target, tuple[int, int]]] = {}
         self._fbos: dict[tuple, moderngl.Framebuffer] = {}
@@ -335,8 +337,13 @@ class Pipeline:
                 self.in_place = {s for s in writes if s in reads and s in self.written}
                 self.running = frozenset(writes)
                 io.absorbed = absorbed
+                io.step, io.screen_unmeasured = name, False
                 with self.timers.time(name):
                     stage.execute(io)
+                    if io.screen_unmeasured and w * h >= AUTO_MIN_PIXELS:
+                        io.stats.setdefault("screen_path_ms", {})[name] = self.screen_paths.measure(
+                            name, io, stage.execute)
+                        stage.execute(io)      # the frame's own, the way chosen
                 # The GPU starts on this stage while Python issues the next; unflushed, the
                 # driver held a 640x480 frame's work until the readback (NVIDIA: 0.6 ms of
                 # GPU time left to wait for after draw returned).

@@ -126,8 +126,10 @@ class LightingSettings(_Group):
         "materials, bloom, AA): `fragment` as a triangle over the viewport; `compute` the "
         "same shader code as a GL 4.3 compute shader, one invocation a pixel (the screen-"
         "space materials select their pixels by material id instead of the stencil), and "
-        "`fragment` where the context has no GL 4.3.",
-        presets="fragment", choices=("fragment", "compute"))
+        "`fragment` where the context has no GL 4.3; `auto` each stage's passes the way "
+        "measured faster for that stage on this GPU (on the first frame of at least 256x256; "
+        "`fragment` until then), remembered like `shadow.path`.",
+        presets="fragment", choices=("fragment", "compute", "auto"))
     transparency: str = option(
         "Blended (`kind: transparent`) objects, lit forward by the exact model: `sorted` draws "
         "them back to front by distance to the camera; `wboit` is weighted blended "

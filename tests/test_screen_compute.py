@@ -122,14 +122,67 @@ def test_without_gl43_screen_compute_runs_the_fragment_passes():
     out, info = run_under_gl33("""
         from test_screen_compute import skin_scene
         hdr = {}
-        for path in ("fragment", "compute"):
+        for path in ("fragment", "compute", "auto"):
             s = rawk.Settings(screen_path=path)
-            with rawk.Renderer(32, 24, settings=s, ctx=ctx, strict_gl=True) as r:
+            with rawk.Renderer(256, 256, settings=s, ctx=ctx, strict_gl=True) as r:
                 frame = r.render(skin_scene(), outputs=("hdr",))
-                print("PATH", path, frame.stats["screen_path"])
+                print("PATH", path, frame.stats["screen_path"], "screen_path_ms" in frame.stats)
                 hdr[path] = frame.hdr
-        print("SAME", bool(np.array_equal(hdr["fragment"], hdr["compute"])))
+        print("SAME", bool(np.array_equal(hdr["fragment"], hdr["compute"])
+                           and np.array_equal(hdr["fragment"], hdr["auto"])))
     """)
-    assert "PATH compute fragment" in out and "PATH fragment fragment" in out
+    assert "PATH compute fragment False" in out and "PATH fragment fragment False" in out
+    assert "PATH auto fragment False" in out          # nothing to measure: no compute shaders
     assert "SAME True" in out
     assert "screen_path=compute runs fragment" in info
+
+
+def test_auto_measures_each_stage_once_and_remembers(cctx, tmp_path, monkeypatch):
+    """screen_path=auto: on the first frame of 256x256 each stage of full-screen passes runs
+    both ways, the faster is kept per stage and remembered; the frame is what the chosen
+    ways draw, and what the fragment passes draw."""
+    import json
+    monkeypatch.setenv("RAWK_CACHE_DIR", str(tmp_path))
+    scene = skin_scene()
+    s = rawk.Settings(screen_path="auto", **{"sss.mode": "separable", "aa": "fxaa"})
+    with rawk.Renderer(16, 16, settings=s, ctx=cctx, strict_gl=True) as r:
+        small = r.render(scene, outputs=("hdr",))
+        assert small.stats["screen_path"] == "fragment" and "screen_path_ms" not in small.stats
+        assert not (tmp_path / "screen_path.json").exists()         # too small to tell
+        r.resize(256, 256)
+        first = r.render(scene, outputs=("hdr", "color"))
+        measured, chosen = first.stats["screen_path_ms"], first.stats["screen_paths"]
+        assert set(measured) == set(chosen) == {"resolve", "skin", "bloom", "display", "aa"}
+        for step, times in measured.items():
+            assert set(times) == {"fragment", "compute"} and chosen[step] == min(times, key=times.get)
+        again = r.render(scene, outputs=("hdr", "color"))
+        assert "screen_path_ms" not in again.stats and again.stats["screen_paths"] == chosen
+        # Running a stage again draws the same frame: the measured frame is the next one.
+        assert np.array_equal(first.hdr, again.hdr) and np.array_equal(first.color, again.color)
+    key, = json.loads((tmp_path / "screen_path.json").read_text())
+    assert json.loads((tmp_path / "screen_path.json").read_text())[key] == chosen
+    with rawk.Renderer(256, 256, settings=s, ctx=cctx) as r:
+        later = r.render(scene, outputs=("hdr",))              # a new renderer reads the cache
+        assert "screen_path_ms" not in later.stats and later.stats["screen_paths"] == chosen
+    with rawk.Renderer(256, 256, settings=s.replace({"screen_path": "fragment"}), ctx=cctx) as r:
+        np.testing.assert_allclose(first.hdr, r.render(scene, outputs=("hdr",)).hdr,
+                                   rtol=HDR_RTOL, atol=HDR_ATOL)
+
+
+def test_auto_measures_again_what_the_cache_does_not_hold(cctx, tmp_path, monkeypatch):
+    """A stage whose remembered way is not one (a hand-edited file) is measured again; the
+    other GPUs' entries and the other stages' choices stay."""
+    import json
+    from rawk.cache import gpu_key
+    monkeypatch.setenv("RAWK_CACHE_DIR", str(tmp_path))
+    path = tmp_path / "screen_path.json"
+    path.write_text(json.dumps({gpu_key(cctx): {"resolve": "bogus", "aa": "compute", "bloom": "fragment"},
+                                "another GPU | 4.6": {"resolve": "compute"}}))
+    s = rawk.Settings(screen_path="auto", aa="fxaa")
+    with rawk.Renderer(256, 256, settings=s, ctx=cctx, strict_gl=True) as r:
+        frame = r.render(hot_scene(), outputs=("hdr", "color"))
+    assert set(frame.stats["screen_path_ms"]) == {"resolve", "display"}
+    assert frame.stats["screen_paths"]["aa"] == "compute" and frame.stats["screen_paths"]["bloom"] == "fragment"
+    stored = json.loads(path.read_text())
+    assert stored["another GPU | 4.6"] == {"resolve": "compute"}
+    assert stored[gpu_key(cctx)] == {**frame.stats["screen_paths"]}

@@ -191,6 +191,11 @@ class FrameIO:
         # The slots the caller named in Pipeline.run's ``keep`` (empty for keep=None, which
         # keeps everything without asking for anything in particular).
         self.requested: frozenset[str] = frozenset()
+        # screen_path=auto: the running step's name, the way it is being timed in (None:
+        # its remembered choice), and whether it drew a pass with no choice known yet.
+        self.step = ""
+        self.screen_trial: str | None = None
+        self.screen_unmeasured = False
 
     # -- slots ------------------------------------------------------------------------------
     def writing(self, slot: str) -> bool:
@@ -268,8 +273,18 @@ class FrameIO:
     # -- full-screen passes -----------------------------------------------------------------
     @property
     def compute_screen(self) -> bool:
-        """Whether this frame's full-screen passes run as compute shaders (``screen_path``)."""
-        return self.settings.screen_path == "compute" and compute_available(self.ctx)
+        """Whether the running stage's full-screen passes run as compute shaders
+        (``screen_path``; with ``auto`` the way measured faster for this stage, fragment
+        until it is measured)."""
+        path = self.settings.screen_path
+        if not compute_available(self.ctx):
+            return False
+        if path == "auto":
+            path = self.screen_trial or self._pipeline.screen_paths.known().get(self.step)
+            if path is None:
+                self.screen_unmeasured = True
+                return False
+        return path == "compute"
 
     def screen_pass(self, fragment: str, outputs: Mapping[str, str], defines: Mapping[str, object] | None = None,
                     add: bool = False, stencil: str | None = None) -> "ScreenPass":
@@ -298,7 +313,9 @@ class ScreenPass:
                  defines: Mapping[str, object] | None, add: bool, stencil: str | None) -> None:
         self._io, self.outputs, self.add, self.stencil = io, outputs, add, stencil
         self.compute = io.compute_screen
-        io.stats["screen_path"] = "compute" if self.compute else "fragment"
+        ways = io.stats.setdefault("screen_paths", {})    # by step: auto may mix them
+        ways[io.step] = "compute" if self.compute else "fragment"
+        io.stats["screen_path"] = ways[io.step] if len(set(ways.values())) == 1 else "mixed"
         if self.compute:
             p = io._pipeline
             images = tuple((var, p.slot_format(slot), add) for var, slot in outputs.items())

@@ -54,7 +54,7 @@ def light_path(ctx: moderngl.Context, settings) -> str:
     if bounds == "compute" and not compute_available(ctx):
         return "gs"
     if bounds == "auto":
-        return _known(ctx).get(_key(ctx)) or "auto"
+        return _known(ctx).get(cache.gpu_key(ctx)) or "auto"
     return bounds
 
 
@@ -72,10 +72,6 @@ AUTO_RUNS = 3       # per path; the first compiles its programs and is not count
 CACHE_FILE = "light_path.json"
 
 
-def _key(ctx: moderngl.Context) -> str:
-    return f"{ctx.info['GL_RENDERER']} | {ctx.info['GL_VERSION']}"
-
-
 def _known(ctx: moderngl.Context) -> dict:
     known = cache.read(CACHE_FILE)
     paths = [p for p in AUTO_PATHS if p != "compute" or compute_available(ctx)]
@@ -91,8 +87,8 @@ def calibrated_light_path(io, stage) -> str | None:
     driver version in the user's cache. None while no frame has been measured."""
     ctx = io.ctx
     known = _known(ctx)
-    if _key(ctx) in known:
-        return known[_key(ctx)]
+    if cache.gpu_key(ctx) in known:
+        return known[cache.gpu_key(ctx)]
     if io.view.width * io.view.height < AUTO_MIN_PIXELS or io.gpu.light_count < AUTO_MIN_LIGHTS:
         return None
     candidates = [p for p in AUTO_PATHS if p != "compute" or compute_available(ctx)]
@@ -111,7 +107,7 @@ def calibrated_light_path(io, stage) -> str | None:
         timings[path] = min(samples[1:])
     best = min(timings, key=timings.get)
     stored = cache.read(CACHE_FILE)
-    stored[_key(ctx)] = best
+    stored[cache.gpu_key(ctx)] = best
     cache.write(CACHE_FILE, stored)
     io.stats["light_path_ms"] = {p: round(t * 1e3, 3) for p, t in timings.items()}
     return best

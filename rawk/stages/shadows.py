@@ -355,7 +355,7 @@ def calibrated_path(io, stage: ShadowStage) -> str:
     """The fastest path on this GPU: measured once (at the resolution of the first use, then
     reused at every resolution) with ~36k triangles on all faces at the
     resolution, remembered per GL_RENDERER (and driver version) in the user's cache."""
-    key = f"{io.ctx.info['GL_RENDERER']} | {io.ctx.info['GL_VERSION']}"
+    key = cache.gpu_key(io.ctx)
     known = cache.read(_cache_file().name)
     if known.get(key) in PATHS:
         return known[key]

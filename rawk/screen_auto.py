@@ -1,0 +1,63 @@
+"""``screen_path=auto``: which way each stage of full-screen passes runs (fragment passes, or
+the same code as compute shaders), measured per stage and GPU and remembered in rawk's cache.
+
+A stage that drew its passes with no choice known for it is timed both ways on the first
+frame of at least AUTO_MIN_PIXELS pixels: its whole ``execute`` AUTO_RUNS times a way, wall
+time with the GPU drained before and after (llvmpipe's time queries miss compute dispatches),
+then once more the faster way. Running a stage again draws the same frame: each pass writes
+its outputs afresh or adds onto what the stage itself cleared, and a slot the stage both reads
+and writes is double-buffered by the pipeline.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import moderngl
+
+from . import cache
+
+PATHS = ("fragment", "compute")
+CACHE_FILE = "screen_path.json"
+AUTO_MIN_PIXELS = 256 * 256      # as light_bounds=auto: a smaller frame says little
+AUTO_RUNS = 3                    # a way; the first compiles its programs and is not counted
+
+
+class ScreenPaths:
+    """The remembered choices of one context, by stage (the step's name: ``resolve+display``
+    when display runs inside resolve's pass)."""
+
+    def __init__(self, ctx: moderngl.Context) -> None:
+        self.ctx = ctx
+        self._known: dict[str, str] | None = None
+
+    def known(self) -> dict[str, str]:
+        if self._known is None:
+            entry = cache.read(CACHE_FILE).get(cache.gpu_key(self.ctx))
+            self._known = ({k: v for k, v in entry.items() if v in PATHS}
+                           if isinstance(entry, dict) else {})
+        return self._known
+
+    def measure(self, step: str, io, execute: Callable) -> dict[str, float]:
+        """Time ``execute(io)`` each way (``io.screen_trial``), remember the faster for
+        ``step``; ms a way."""
+        timings = {}
+        for path in PATHS:
+            samples = []
+            io.screen_trial = path
+            try:
+                for _ in range(AUTO_RUNS):
+                    self.ctx.finish()
+                    t0 = time.perf_counter()
+                    execute(io)
+                    self.ctx.finish()
+                    samples.append(time.perf_counter() - t0)
+            finally:
+                io.screen_trial = None
+            timings[path] = min(samples[1:])
+        self.known()[step] = min(timings, key=timings.get)
+        stored = cache.read(CACHE_FILE)
+        entry = stored.get(cache.gpu_key(self.ctx))
+        stored[cache.gpu_key(self.ctx)] = {**(entry if isinstance(entry, dict) else {}), step: self.known()[step]}
+        cache.write(CACHE_FILE, stored)
+        return {p: round(t * 1e3, 3) for p, t in timings.items()}
