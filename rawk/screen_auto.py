@@ -16,6 +16,7 @@ from typing import Callable
 import moderngl
 
 from . import cache
+from .errors import ContextError
 
 PATHS = ("fragment", "compute")
 CACHE_FILE = "screen_path.json"
@@ -52,6 +53,15 @@ class ScreenPaths:
                     execute(io)
                     self.ctx.finish()
                     samples.append(time.perf_counter() - t0)
+            except ContextError:
+                # A driver that cannot build a stage's compute shaders: not a candidate
+                # (the fragment passes' failure is the frame's).
+                if path == "fragment":
+                    raise
+                for _ in range(8):      # what GL flags belongs to the failed build
+                    if self.ctx.error == "GL_NO_ERROR":
+                        break
+                continue
             finally:
                 io.screen_trial = None
             timings[path] = min(samples[1:])

@@ -186,3 +186,22 @@ def test_auto_measures_again_what_the_cache_does_not_hold(cctx, tmp_path, monkey
     stored = json.loads(path.read_text())
     assert stored["another GPU | 4.6"] == {"resolve": "compute"}
     assert stored[gpu_key(cctx)] == {**frame.stats["screen_paths"]}
+
+
+def test_auto_keeps_the_fragment_passes_where_compute_ones_fail_to_build(cctx, tmp_path, monkeypatch):
+    """A driver that cannot build a stage's compute shader: auto measures the fragment way
+    only, with no error, and the frame is the fragment passes'."""
+    from rawk.shaders import ProgramCache
+    monkeypatch.setenv("RAWK_CACHE_DIR", str(tmp_path))
+
+    def refuse(*args, **kwargs):
+        raise ContextError("compute shader: refused by this driver")
+    monkeypatch.setattr(ProgramCache, "screen", refuse)
+    s = rawk.Settings(screen_path="auto", aa="fxaa")
+    with rawk.Renderer(256, 256, settings=s, ctx=cctx, strict_gl=True) as r:
+        frame = r.render(hot_scene(), outputs=("hdr",))
+    assert set(frame.stats["screen_path_ms"]) == {"resolve", "bloom", "display", "aa"}
+    assert all(set(t) == {"fragment"} for t in frame.stats["screen_path_ms"].values())
+    assert frame.stats["screen_path"] == "fragment"
+    with rawk.Renderer(256, 256, settings=s.replace({"screen_path": "fragment"}), ctx=cctx) as r:
+        assert np.array_equal(frame.hdr, r.render(hot_scene(), outputs=("hdr",)).hdr)
