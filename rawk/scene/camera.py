@@ -235,13 +235,16 @@ class Camera(Versioned):
     def metadata(self, width: int, height: int) -> dict[str, Any]:
         """What a dataset frame records of this camera (JSON-ready, conventions named)."""
         k = self.intrinsics(width, height)
+        # One look-at and its inverse for every convention (a frame records this each time).
+        gl_pose = np.linalg.inv(self.view_matrix())
+        poses = {c: gl_pose @ _CV_TO_GL if c == "opencv" else gl_pose for c in CONVENTIONS}
         return {
             "projection": self.projection,
             "width": width, "height": height, "near": self.near, "far": self.far,
             "K": None if k is None else k.tolist(),
             "view_height": self.view_height if self.projection == "orthographic" else None,
-            "cam_to_world": {c: self.cam_to_world(c).tolist() for c in CONVENTIONS},
-            "world_to_cam": {c: self.world_to_cam(c).tolist() for c in CONVENTIONS},
+            "cam_to_world": {c: pose.tolist() for c, pose in poses.items()},
+            "world_to_cam": {c: np.linalg.inv(pose).tolist() for c, pose in poses.items()},
             "projection_matrix_opengl": self.projection_matrix(width / height,
                                                                (width, height)).tolist(),
             "pixel_convention": "OpenCV: the centre of the top-left pixel is (0, 0), "
