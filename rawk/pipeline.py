@@ -12,7 +12,7 @@ from .errors import ContextError, PipelineError
 from .graph import order
 from .gpu_scene import GpuScene
 from .scene import Scene
-from .screen_auto import AUTO_MIN_PIXELS, ScreenPaths
+from .screen_auto import ScreenPaths
 from .settings import Settings
 from .shaders import ProgramCache
 from .stages.base import BACK, FORMATS, FRONT_FACE, OVER, FrameIO, Stage, Target, Value, View, members
@@ -338,12 +338,16 @@ class Pipeline:
                 self.running = frozenset(writes)
                 io.absorbed = absorbed
                 io.step, io.screen_unmeasured = name, False
+                # screen_path=auto may run this stage again: what it draws over, as it was.
+                probe = self.screen_paths.probing(name, settings, w * h)
+                over = [self.textures[s] for s, t in writes.items() if probe and t is OVER
+                        and s in self.textures and not self.textures[s].depth]
+                saved = [(tex, tex.read()) for tex in over]
                 with self.timers.time(name):
                     stage.execute(io)
-                    if io.screen_unmeasured and w * h >= AUTO_MIN_PIXELS:
-                        io.stats.setdefault("screen_path_ms", {})[name] = self.screen_paths.measure(
-                            name, io, stage.execute)
-                        stage.execute(io)      # the frame's own, the way chosen
+                    if probe:
+                        self.screen_paths.settle(name, io, stage.execute,
+                                                 lambda: [tex.write(data) for tex, data in saved])
                 # The GPU starts on this stage while Python issues the next; unflushed, the
                 # driver held a 640x480 frame's work until the readback (NVIDIA: 0.6 ms of
                 # GPU time left to wait for after draw returned).

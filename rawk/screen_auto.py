@@ -4,9 +4,10 @@ the same code as compute shaders), measured per stage and GPU and remembered in 
 A stage that drew its passes with no choice known for it is timed both ways on the first
 frame of at least AUTO_MIN_PIXELS pixels: its whole ``execute`` AUTO_RUNS times a way, wall
 time with the GPU drained before and after (llvmpipe's time queries miss compute dispatches),
-then once more the faster way. Running a stage again draws the same frame: each pass writes
-its outputs afresh or adds onto what the stage itself cleared, and a slot the stage both reads
-and writes is double-buffered by the pipeline.
+then once more the faster way. Running a stage again draws the same frame: the slots it
+draws over (``OVER``) are put back as they were before each run, a slot it both reads and
+writes is double-buffered by the pipeline, and its other outputs it writes afresh. That
+frame's GPU times of the stage include the trial runs.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from typing import Callable
 import moderngl
 
 from . import cache
+from .context import compute_available
 from .errors import ContextError
 
 PATHS = ("fragment", "compute")
@@ -31,6 +33,7 @@ class ScreenPaths:
     def __init__(self, ctx: moderngl.Context) -> None:
         self.ctx = ctx
         self._known: dict[str, str] | None = None
+        self._plain: set[str] = set()     # steps seen drawing no full-screen pass
 
     def known(self) -> dict[str, str]:
         if self._known is None:
@@ -39,15 +42,32 @@ class ScreenPaths:
                            if isinstance(entry, dict) else {})
         return self._known
 
-    def measure(self, step: str, io, execute: Callable) -> dict[str, float]:
-        """Time ``execute(io)`` each way (``io.screen_trial``), remember the faster for
-        ``step``; ms a way."""
+    def probing(self, step: str, settings, pixels: int) -> bool:
+        """Whether ``step`` may be measured on this frame (its way is not known yet)."""
+        return (settings.screen_path == "auto" and pixels >= AUTO_MIN_PIXELS and compute_available(self.ctx)
+                and step not in self.known() and step not in self._plain)
+
+    def settle(self, step: str, io, execute: Callable, restore: Callable) -> None:
+        """After a probed stage ran: measure it if it drew a full-screen pass (then run it
+        once more, the way chosen), else note that it draws none. ``restore`` puts back
+        what the stage draws over (its ``OVER`` slots) as it was before the stage ran."""
+        if not io.screen_unmeasured:
+            self._plain.add(step)
+            return
+        io.stats.setdefault("screen_path_ms", {})[step] = self.measure(step, io, execute, restore)
+        restore()
+        execute(io)
+
+    def measure(self, step: str, io, execute: Callable, restore: Callable) -> dict[str, float]:
+        """Time ``execute(io)`` each way (``io.screen_trial``), ``restore()`` before each
+        run, and remember the faster for ``step``; ms a way."""
         timings = {}
         for path in PATHS:
             samples = []
             io.screen_trial = path
             try:
                 for _ in range(AUTO_RUNS):
+                    restore()
                     self.ctx.finish()
                     t0 = time.perf_counter()
                     execute(io)
@@ -66,6 +86,9 @@ class ScreenPaths:
                 io.screen_trial = None
             timings[path] = min(samples[1:])
         self.known()[step] = min(timings, key=timings.get)
+        if len(timings) < len(PATHS):
+            # Not remembered: a failed build may be the stage's own shader, fixed next run.
+            return {p: round(t * 1e3, 3) for p, t in timings.items()}
         stored = cache.read(CACHE_FILE)
         entry = stored.get(cache.gpu_key(self.ctx))
         stored[cache.gpu_key(self.ctx)] = {**(entry if isinstance(entry, dict) else {}), step: self.known()[step]}

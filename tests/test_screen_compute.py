@@ -205,3 +205,37 @@ def test_auto_keeps_the_fragment_passes_where_compute_ones_fail_to_build(cctx, t
     assert frame.stats["screen_path"] == "fragment"
     with rawk.Renderer(256, 256, settings=s.replace({"screen_path": "fragment"}), ctx=cctx) as r:
         assert np.array_equal(frame.hdr, r.render(hot_scene(), outputs=("hdr",)).hdr)
+
+
+def test_auto_measures_a_stage_that_adds_over_another_stages_slot_without_adding_twice(cctx, tmp_path, monkeypatch):
+    """A stage adding onto ``hdr`` (declared OVER: resolve made it) runs several times on the
+    measuring frame; each run starts from what resolve left, so the glow is added once."""
+    from rawk.stages import OVER, Stage
+    monkeypatch.setenv("RAWK_CACHE_DIR", str(tmp_path))
+    frag = tmp_path / "glow.frag"
+    frag.write_text("out vec4 o_color;\nvoid main() { o_color = vec4(0.1, 0.2, 0.3, 0.0); }\n")
+
+    class Glow(Stage):
+        name = "glow"
+
+        def writes(self, settings):
+            return {"hdr": OVER}
+
+        def execute(self, io):
+            io.screen_pass(frag, {"o_color": "hdr"}, add=True).draw()
+
+    hdr = {}
+    for path in ("fragment", "auto"):
+        s = rawk.Settings(screen_path=path, **{"bloom.strength": 0.0, "aa": "none"})
+        with rawk.Renderer(256, 256, settings=s, ctx=cctx, strict_gl=True) as r:
+            r.add_stage(Glow(), after="resolve")
+            frame = r.render(hot_scene(), outputs=("hdr",))
+            hdr[path] = frame.hdr
+            if path == "auto":
+                assert "glow" in frame.stats["screen_path_ms"]
+                assert np.array_equal(frame.hdr, r.render(hot_scene(), outputs=("hdr",)).hdr)
+        with rawk.Renderer(256, 256, settings=s, ctx=cctx) as r:    # without the glow
+            hdr[path + " plain"] = r.render(hot_scene(), outputs=("hdr",)).hdr
+    np.testing.assert_allclose(hdr["fragment"] - hdr["fragment plain"], np.broadcast_to((0.1, 0.2, 0.3), (256, 256, 3)),
+                               atol=1e-6)
+    np.testing.assert_allclose(hdr["auto"], hdr["fragment"], rtol=HDR_RTOL, atol=HDR_ATOL)
