@@ -203,6 +203,7 @@ def test_auto_keeps_the_fragment_passes_where_compute_ones_fail_to_build(cctx, t
     assert set(frame.stats["screen_path_ms"]) == {"resolve", "bloom", "display", "aa"}
     assert all(set(t) == {"fragment"} for t in frame.stats["screen_path_ms"].values())
     assert frame.stats["screen_path"] == "fragment"
+    assert not (tmp_path / "screen_path.json").exists()     # measured again once it may build
     with rawk.Renderer(256, 256, settings=s.replace({"screen_path": "fragment"}), ctx=cctx) as r:
         assert np.array_equal(frame.hdr, r.render(hot_scene(), outputs=("hdr",)).hdr)
 
