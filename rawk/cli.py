@@ -313,9 +313,12 @@ def _info(args) -> int:
         screen = "compute" if compute_available(r.ctx) else "fragment"
         print(f"full-screen passes: {r.settings.screen_path} (screen_path); screen_path=compute runs {screen}")
         from .screen_auto import ScreenPaths
-        chosen = ScreenPaths(r.ctx).known() if compute_available(r.ctx) else {}
-        print("screen_path auto: " + (", ".join(f"{step} {way}" for step, way in sorted(chosen.items()))
-                                      or ("not measured yet" if compute_available(r.ctx) else "fragment")))
+        if not compute_available(r.ctx):
+            print("screen_path auto: fragment")
+        else:
+            chosen = ScreenPaths(r.ctx).known()
+            print("screen_path auto: " + (", ".join(f"{step} {way}" for step, way in sorted(chosen.items()))
+                                          or "not measured yet"))
     return 0
 
 

@@ -340,9 +340,8 @@ class Pipeline:
                 io.step, io.screen_unmeasured = name, False
                 # screen_path=auto may run this stage again: what it draws over, as it was.
                 probe = self.screen_paths.probing(name, settings, w * h)
-                over = [self.textures[s] for s, t in writes.items() if probe and t is OVER
-                        and s in self.textures and not self.textures[s].depth]
-                saved = [(tex, tex.read()) for tex in over]
+                over = [self.textures.get(s) for s, t in writes.items() if t is OVER] if probe else []
+                saved = [(tex, tex.read()) for tex in over if tex is not None and not tex.depth]
                 with self.timers.time(name):
                     stage.execute(io)
                     if probe:

@@ -3,15 +3,14 @@ the same code as compute shaders), measured per stage and GPU and remembered in 
 
 A stage that drew its passes with no choice known for it is timed both ways on the first
 frame of at least AUTO_MIN_PIXELS pixels: its whole ``execute`` AUTO_RUNS times a way, wall
-time with the GPU drained before and after (llvmpipe's time queries miss compute dispatches),
-then once more the faster way. Running a stage again draws the same frame: the slots it
+time with the GPU drained before and after (rawk.timers.best_wall_s), then once more the
+faster way. Running a stage again draws the same frame: the slots it
 draws over (``OVER``) are put back as they were before each run, a slot it both reads and
 writes is double-buffered by the pipeline, and its other outputs it writes afresh. That
 frame's GPU times of the stage include the trial runs.
 """
 from __future__ import annotations
 
-import time
 from typing import Callable
 
 import moderngl
@@ -19,11 +18,10 @@ import moderngl
 from . import cache
 from .context import compute_available
 from .errors import ContextError
+from .timers import AUTO_MIN_PIXELS, best_wall_s
 
 PATHS = ("fragment", "compute")
 CACHE_FILE = "screen_path.json"
-AUTO_MIN_PIXELS = 256 * 256      # as light_bounds=auto: a smaller frame says little
-AUTO_RUNS = 3                    # a way; the first compiles its programs and is not counted
 
 
 class ScreenPaths:
@@ -63,16 +61,9 @@ class ScreenPaths:
         run, and remember the faster for ``step``; ms a way."""
         timings = {}
         for path in PATHS:
-            samples = []
             io.screen_trial = path
             try:
-                for _ in range(AUTO_RUNS):
-                    restore()
-                    self.ctx.finish()
-                    t0 = time.perf_counter()
-                    execute(io)
-                    self.ctx.finish()
-                    samples.append(time.perf_counter() - t0)
+                timings[path] = best_wall_s(self.ctx, lambda: execute(io), before=restore)
             except ContextError:
                 # A driver that cannot build a stage's compute shaders: not a candidate
                 # (the fragment passes' failure is the frame's).
@@ -81,16 +72,14 @@ class ScreenPaths:
                 for _ in range(8):      # what GL flags belongs to the failed build
                     if self.ctx.error == "GL_NO_ERROR":
                         break
-                continue
             finally:
                 io.screen_trial = None
-            timings[path] = min(samples[1:])
         self.known()[step] = min(timings, key=timings.get)
-        if len(timings) < len(PATHS):
-            # Not remembered: a failed build may be the stage's own shader, fixed next run.
-            return {p: round(t * 1e3, 3) for p, t in timings.items()}
-        stored = cache.read(CACHE_FILE)
-        entry = stored.get(cache.gpu_key(self.ctx))
-        stored[cache.gpu_key(self.ctx)] = {**(entry if isinstance(entry, dict) else {}), step: self.known()[step]}
-        cache.write(CACHE_FILE, stored)
+        # A failed build is not remembered: it may be the stage's own shader, fixed next run.
+        if len(timings) == len(PATHS):
+            stored = cache.read(CACHE_FILE)
+            entry = stored.get(cache.gpu_key(self.ctx))
+            stored[cache.gpu_key(self.ctx)] = {**(entry if isinstance(entry, dict) else {}),
+                                               step: self.known()[step]}
+            cache.write(CACHE_FILE, stored)
         return {p: round(t * 1e3, 3) for p, t in timings.items()}

@@ -1,10 +1,35 @@
 """GPU time per stage, from GL time-elapsed queries read without stalling."""
 from __future__ import annotations
 
+import time
 from collections import deque
 from contextlib import contextmanager
+from typing import Callable
+
+import moderngl
 
 from .context import RawGL
+
+# The measured choices (light_bounds=auto, screen_path=auto): a frame smaller than this says
+# little about the ways, and each way runs this often, its first run building its programs.
+AUTO_MIN_PIXELS = 256 * 256
+AUTO_RUNS = 3
+
+
+def best_wall_s(ctx: moderngl.Context, run: Callable[[], None], before: Callable[[], None] | None = None) -> float:
+    """The least wall time of ``run()`` over AUTO_RUNS runs but the first, the GPU drained
+    before and after each, which counts CPU and driver work and the compute dispatches
+    llvmpipe's time queries miss. ``before()`` (untimed) comes before each run."""
+    samples = []
+    for _ in range(AUTO_RUNS):
+        if before is not None:
+            before()
+        ctx.finish()
+        t0 = time.perf_counter()
+        run()
+        ctx.finish()
+        samples.append(time.perf_counter() - t0)
+    return min(samples[1:])
 
 
 class GpuTimers:

@@ -14,13 +14,12 @@ Where the context offers no GL 4.3 the lighting stage runs ``gs`` instead (``lig
 """
 from __future__ import annotations
 
-import time
-
 import moderngl
 
 from .. import cache
 from ..context import compute_available
 from ..errors import ContextError
+from ..timers import AUTO_MIN_PIXELS, best_wall_s
 from .slots import gbuffer_defines, normal_samplers
 
 # Per light, seven vec4 of the storage buffer (light_list.vert).
@@ -61,11 +60,9 @@ def light_path(ctx: moderngl.Context, settings) -> str:
 # -- light_bounds = auto ------------------------------------------------------------------
 # The paths auto chooses from (fullscreen is only the unbounded comparison).
 AUTO_PATHS = ("gs", "tiled", "compute")
-# A frame smaller than this, or with fewer unshadowed lights, says little about the paths:
-# it is lit by gs and the measurement waits for a larger one.
-AUTO_MIN_PIXELS = 256 * 256
+# A frame with fewer unshadowed lights (or smaller than AUTO_MIN_PIXELS) says little about
+# the paths: it is lit by gs and the measurement waits for another.
 AUTO_MIN_LIGHTS = 4
-AUTO_RUNS = 3       # per path; the first compiles its programs and is not counted
 
 
 # The measured choice of auto, per GPU, beside shadow.path's in rawk's cache folder.
@@ -85,29 +82,22 @@ def calibrated_light_path(io, stage) -> str | None:
     after, which counts the CPU work of tiled's binning and the compute pass's driver time
     too, and which llvmpipe's time queries would not), remembered per GL_RENDERER and
     driver version in the user's cache. None while no frame has been measured."""
-    ctx = io.ctx
+    ctx, key = io.ctx, cache.gpu_key(io.ctx)
     known = _known(ctx)
-    if cache.gpu_key(ctx) in known:
-        return known[cache.gpu_key(ctx)]
+    if key in known:
+        return known[key]
     if io.view.width * io.view.height < AUTO_MIN_PIXELS or io.gpu.light_count < AUTO_MIN_LIGHTS:
         return None
     candidates = [p for p in AUTO_PATHS if p != "compute" or compute_available(ctx)]
     timings = {}
     for path in candidates:
-        samples = []
-        try:
-            for _ in range(AUTO_RUNS):   # unshadowed lights only: batches would render maps each run
-                ctx.finish()
-                t0 = time.perf_counter()
-                stage.run_path(io, path, None)
-                ctx.finish()
-                samples.append(time.perf_counter() - t0)
+        try:   # unshadowed lights only: batches would render maps each run
+            timings[path] = best_wall_s(ctx, lambda: stage.run_path(io, path, None))
         except ContextError:     # tiled's mask texture past the GPU's limit: not a candidate
             continue
-        timings[path] = min(samples[1:])
     best = min(timings, key=timings.get)
     stored = cache.read(CACHE_FILE)
-    stored[cache.gpu_key(ctx)] = best
+    stored[key] = best
     cache.write(CACHE_FILE, stored)
     io.stats["light_path_ms"] = {p: round(t * 1e3, 3) for p, t in timings.items()}
     return best
